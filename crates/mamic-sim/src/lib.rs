@@ -1,0 +1,3 @@
+//! mamic-sim: the world mamic learns in.
+pub mod snapshot;
+pub mod trajectory;
