@@ -1,0 +1,96 @@
+//! Forward and inverse kinematics of the arm chain (f64, nalgebra).
+//!
+//! The gripper is driven in Cartesian space like Fetch's mocap; these routines place
+//! the arm's links so that the gripper link sits where the physics put the gripper.
+//! IK is damped least squares on position and orientation, warm-started from the
+//! previous solution, with a null-space pull towards a rest posture so that the
+//! redundant (7th) degree of freedom stays put (elbow up, away from the table).
+use crate::arm_model::ArmModel;
+use nalgebra::{DMatrix, DVector, Isometry3, Matrix3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
+
+/// World poses of every chain link and of the gripper link for joint positions `q`.
+pub fn forward(arm: &ArmModel, base: &Isometry3<f64>, q: &[f64]) -> (Vec<Isometry3<f64>>, Isometry3<f64>) {
+    let mut frame = *base;
+    let mut links = Vec::with_capacity(arm.chain.len());
+    for (joint, &angle) in arm.chain.iter().zip(q) {
+        let rot = UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_unchecked(joint.axis), angle);
+        frame = frame * joint.origin * Isometry3::from_parts(Translation3::identity(), rot);
+        links.push(frame);
+    }
+    let tip = frame * arm.gripper_offset;
+    (links, tip)
+}
+
+/// Settings of the IK solver.
+#[derive(Clone, Copy, Debug)]
+pub struct IkSettings {
+    pub max_iterations: usize,
+    /// Stop when the position error (m) and orientation error (rad) are both below this.
+    pub tolerance: f64,
+    /// Damping of the least-squares step (m).
+    pub damping: f64,
+    /// Gain of the null-space pull towards the rest posture, per iteration.
+    pub rest_gain: f64,
+}
+
+impl Default for IkSettings {
+    fn default() -> Self {
+        IkSettings { max_iterations: 30, tolerance: 1e-5, damping: 0.02, rest_gain: 0.1 }
+    }
+}
+
+/// Moves `q` so that the gripper link reaches `target` (position and orientation).
+/// Returns the remaining position error in metres.
+pub fn solve(
+    arm: &ArmModel,
+    base: &Isometry3<f64>,
+    target: &Isometry3<f64>,
+    q: &mut [f64],
+    rest: &[f64],
+    settings: &IkSettings,
+) -> f64 {
+    let n = arm.chain.len();
+    let mut jac = DMatrix::<f64>::zeros(6, n);
+    let mut pos_err = f64::INFINITY;
+    for _ in 0..settings.max_iterations {
+        let (links, tip) = forward(arm, base, q);
+        let dp = target.translation.vector - tip.translation.vector;
+        let dr = orientation_error(&tip.rotation, &target.rotation);
+        pos_err = dp.norm();
+        if pos_err < settings.tolerance && dr.norm() < settings.tolerance {
+            break;
+        }
+        for (i, (joint, frame)) in arm.chain.iter().zip(&links).enumerate() {
+            let axis = frame.rotation * joint.axis;
+            let lin = axis.cross(&(tip.translation.vector - frame.translation.vector));
+            jac.fixed_view_mut::<3, 1>(0, i).copy_from(&lin);
+            jac.fixed_view_mut::<3, 1>(3, i).copy_from(&axis);
+        }
+        let err = Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z);
+        // dq = J^T (J J^T + lambda^2 I)^-1 e
+        let jjt: Matrix6<f64> = (&jac * jac.transpose()).fixed_view::<6, 6>(0, 0).into_owned()
+            + Matrix6::identity() * settings.damping * settings.damping;
+        let Some(inv) = jjt.try_inverse() else { break };
+        let pinv = jac.transpose() * DMatrix::from_column_slice(6, 6, inv.as_slice());
+        let mut dq = &pinv * DVector::from_column_slice(err.as_slice());
+        // Null-space pull towards the rest posture: (I - J+ J) k (rest - q).
+        let pull = DVector::from_iterator(n, q.iter().zip(rest).map(|(qi, ri)| settings.rest_gain * (ri - qi)));
+        let null = DMatrix::<f64>::identity(n, n) - &pinv * &jac;
+        dq += null * pull;
+        for (i, joint) in arm.chain.iter().enumerate() {
+            q[i] = (q[i] + dq[i]).clamp(joint.lower, joint.upper);
+        }
+    }
+    pos_err
+}
+
+/// Rotation vector taking `current` to `target` (small-angle orientation error).
+fn orientation_error(current: &UnitQuaternion<f64>, target: &UnitQuaternion<f64>) -> Vector3<f64> {
+    let rc: Matrix3<f64> = current.to_rotation_matrix().into_inner();
+    let rt: Matrix3<f64> = target.to_rotation_matrix().into_inner();
+    let mut e = Vector3::zeros();
+    for k in 0..3 {
+        e += rc.column(k).cross(&rt.column(k));
+    }
+    e * 0.5
+}

@@ -1,0 +1,510 @@
+//! The Rapier world of one scene: table, object, gripper, fingers and the arm's links.
+//!
+//! How the arm is driven (the choice, and why):
+//! - Fetch moves a mocap body welded softly to the gripper. Here the gripper (palm) is a
+//!   dynamic body with locked rotation and no gravity whose velocity is steered each
+//!   physics step by a critically-damped-ish spring towards the Cartesian target
+//!   (natural frequency 30 rad/s, damping ratio 0.7). That reproduces Fetch's measured
+//!   travel (about 0.032 m per env step at |a| = 1, 0.026 m on the first step from
+//!   rest) while contacts still stop it: the gripper rests pressed on the table, and it
+//!   cannot crush the object into the table.
+//! - The fingers are dynamic bodies on prismatic joints with force-limited position
+//!   motors (Fetch's position actuators), so grasping is friction, not glue.
+//! - The arm's seven links follow the gripper by inverse kinematics every env step
+//!   and are kinematic bodies that collide with the object. They cannot reach the
+//!   table because the gripper cannot go below its top and the arm's links stay above
+//!   the gripper (the tests check this).
+//! - Physics step: 10 ms, 4 steps per env step (Fetch: 2 ms x 20 = 40 ms). Rapier's
+//!   solver is stable at this step for these masses, and it is 5x cheaper than 2 ms.
+use crate::arm_model::{ArmModel, LinkShape};
+use crate::kinematics::{self, IkSettings};
+use crate::scene::{ObjectShape, SceneParams};
+use crate::snapshot::{ShapeInstance, ShapeKind};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rapier3d::prelude::*;
+use std::sync::Arc;
+
+/// Physics steps per env step.
+pub const SUBSTEPS: usize = 4;
+/// Length of one physics step (s).
+pub const PHYSICS_DT: f64 = 0.01;
+/// Length of one env step (s): Fetch's 20 x 2 ms.
+pub const ENV_DT: f64 = PHYSICS_DT * SUBSTEPS as f64;
+/// Gripper tracking spring: natural frequency (rad/s) and damping ratio.
+const TRACK_OMEGA: f64 = 30.0;
+const TRACK_ZETA: f64 = 0.7;
+/// Finger position motors: stiffness (N/m), damping (N s/m), force cap (N).
+const FINGER_STIFFNESS: f32 = 5000.0;
+const FINGER_DAMPING: f32 = 60.0;
+const FINGER_MAX_FORCE: f32 = 60.0;
+const FINGER_FRICTION: f32 = 1.0;
+const GRIPPER_FRICTION: f32 = 1.0;
+const CONTACT_HZ: f32 = 120.0;
+const CONTACT_DAMPING: f32 = 5.0;
+
+mod groups {
+    use rapier3d::prelude::{Group, InteractionGroups, InteractionTestMode};
+    pub const TABLE: Group = Group::GROUP_1;
+    pub const OBJECT: Group = Group::GROUP_2;
+    pub const PALM: Group = Group::GROUP_3;
+    pub const FINGER_R: Group = Group::GROUP_4;
+    pub const FINGER_L: Group = Group::GROUP_5;
+    pub const ARM: Group = Group::GROUP_6;
+    fn g(member: Group, filter: Group) -> InteractionGroups {
+        InteractionGroups::new(member, filter, InteractionTestMode::And)
+    }
+    pub fn table() -> InteractionGroups {
+        g(TABLE, OBJECT | PALM | FINGER_R | FINGER_L)
+    }
+    pub fn object() -> InteractionGroups {
+        g(OBJECT, Group::ALL)
+    }
+    pub fn palm() -> InteractionGroups {
+        g(PALM, TABLE | OBJECT)
+    }
+    /// The two fingers never touch each other (Fetch excludes that contact too).
+    pub fn finger(index: usize) -> InteractionGroups {
+        g(if index == 0 { FINGER_R } else { FINGER_L }, TABLE | OBJECT)
+    }
+    pub fn arm() -> InteractionGroups {
+        g(ARM, OBJECT)
+    }
+}
+
+/// The fixed orientation of the gripper link: 90 degrees about y, so that its x axis
+/// (the approach direction) points down, as Fetch's mocap quaternion (1, 0, 1, 0) does.
+pub fn gripper_rotation() -> UnitQuaternion<f64> {
+    UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2)
+}
+
+/// The state a world is rebuilt from at every reset.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WorldState {
+    /// Gripper-link position and velocity.
+    pub gripper_position: Vector3<f64>,
+    pub gripper_velocity: Vector3<f64>,
+    /// Finger joint positions (right, left).
+    pub fingers: [f64; 2],
+    /// Object pose and velocities.
+    pub object: Option<ObjectState>,
+    /// Arm joint angles.
+    pub q: Vec<f64>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ObjectState {
+    pub position: Vector3<f64>,
+    pub rotation: UnitQuaternion<f64>,
+    pub linvel: Vector3<f64>,
+    pub angvel: Vector3<f64>,
+}
+
+struct Fingers {
+    bodies: [RigidBodyHandle; 2],
+    joints: [ImpulseJointHandle; 2],
+}
+
+/// One scene's physics.
+pub struct World {
+    physics: PhysicsWorld,
+    arm: Arc<ArmModel>,
+    params: Arc<SceneParams>,
+    base: Isometry3<f64>,
+    gripper: RigidBodyHandle,
+    fingers: Option<Fingers>,
+    object: Option<RigidBodyHandle>,
+    arm_links: Vec<RigidBodyHandle>,
+    q: Vec<f64>,
+    q_rest: Vec<f64>,
+    /// Cartesian target of the grip point.
+    grip_target: Vector3<f64>,
+}
+
+fn v3(v: Vector3<f64>) -> Vector {
+    Vector::new(v.x as f32, v.y as f32, v.z as f32)
+}
+fn nv(v: Vector) -> Vector3<f64> {
+    Vector3::new(v.x as f64, v.y as f64, v.z as f64)
+}
+fn rot(q: &UnitQuaternion<f64>) -> Rotation {
+    let c = q.quaternion().coords;
+    Rotation::from_xyzw(c.x as f32, c.y as f32, c.z as f32, c.w as f32).normalize()
+}
+fn nrot(q: Rotation) -> UnitQuaternion<f64> {
+    UnitQuaternion::new_normalize(nalgebra::Quaternion::new(q.w as f64, q.x as f64, q.y as f64, q.z as f64))
+}
+fn pose(iso: &Isometry3<f64>) -> Pose {
+    Pose::from_parts(v3(iso.translation.vector), rot(&iso.rotation))
+}
+
+/// A Rapier collider for one URDF shape, placed at `origin` in its body's frame.
+fn collider_for(shape: &LinkShape) -> ColliderBuilder {
+    let builder = match shape.kind {
+        ShapeKind::Box { half_extents: h } => ColliderBuilder::cuboid(h[0], h[1], h[2]),
+        ShapeKind::Capsule { radius, half_height } => ColliderBuilder::capsule_z(half_height, radius),
+        ShapeKind::Sphere { radius } => ColliderBuilder::ball(radius),
+        // Rapier's cylinders stand along y; ours along z.
+        ShapeKind::Cylinder { radius, half_height } => {
+            return ColliderBuilder::cylinder(half_height, radius).position(pose(
+                &(shape.origin * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2)),
+            ))
+        }
+    };
+    builder.position(pose(&shape.origin))
+}
+
+impl World {
+    /// Builds the world with every body at `state`.
+    pub fn build(arm: Arc<ArmModel>, params: Arc<SceneParams>, state: &WorldState) -> Self {
+        let mut physics = PhysicsWorld::new();
+        physics.gravity = Vector::new(0.0, 0.0, -9.81);
+        physics.integration_parameters.dt = PHYSICS_DT as f32;
+        // Keep resting contacts within about a millimetre (the default allows 5 mm).
+        physics.integration_parameters.normalized_allowed_linear_error = 0.001;
+        // Stiffer contacts than Rapier's defaults (30 Hz, damping ratio 10): 120 Hz, 5, so that a
+        // squeezed block is not sunk into by the fingers.
+        physics.integration_parameters.contact_softness = SpringCoefficients::new(CONTACT_HZ, CONTACT_DAMPING);
+
+        let table = params.table;
+        let table_body = physics.insert_body(RigidBodyBuilder::fixed());
+        let c = table.center;
+        let h = table.half_extents;
+        physics.insert_collider(
+            ColliderBuilder::cuboid(h[0] as f32, h[1] as f32, h[2] as f32)
+                .translation(Vector::new(c[0] as f32, c[1] as f32, c[2] as f32))
+                .friction(table.friction as f32)
+                .friction_combine_rule(CoefficientCombineRule::Max)
+                .collision_groups(groups::table()),
+            Some(table_body),
+        );
+        // The floor, so that an object pushed off the table comes to rest.
+        physics.insert_collider(
+            ColliderBuilder::cuboid(3.0, 3.0, 0.05)
+                .translation(Vector::new(1.0, 0.75, -0.05))
+                .collision_groups(groups::table()),
+            Some(table_body),
+        );
+
+        let object = state.object.map(|o| {
+            let shape = params.object.expect("object state implies an object");
+            let body = physics.insert_body(
+                RigidBodyBuilder::dynamic()
+                    .pose(Pose::from_parts(v3(o.position), rot(&o.rotation)))
+                    .linvel(v3(o.linvel))
+                    .angvel(v3(o.angvel))
+                    .linear_damping(0.005)
+                    .angular_damping(0.005)
+                    .can_sleep(false),
+            );
+            let collider = match shape {
+                ObjectShape::Cube { half } => ColliderBuilder::cuboid(half as f32, half as f32, half as f32),
+                ObjectShape::Puck { radius, half_height } => ColliderBuilder::cylinder(half_height as f32, radius as f32)
+                    .rotation(Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0)),
+            };
+            physics.insert_collider(
+                collider
+                    .mass(params.object_mass as f32)
+                    .friction(params.object_friction as f32)
+                    .friction_combine_rule(CoefficientCombineRule::Max)
+                    .collision_groups(groups::object()),
+                Some(body),
+            );
+            body
+        });
+
+        let g_rot = gripper_rotation();
+        let gripper_pose = Isometry3::from_parts(Translation3::from(state.gripper_position), g_rot);
+        let gripper = physics.insert_body(
+            RigidBodyBuilder::dynamic()
+                .pose(pose(&gripper_pose))
+                .linvel(v3(state.gripper_velocity))
+                .lock_rotations()
+                .gravity_scale(0.0)
+                .can_sleep(false),
+        );
+        let palm_volume: f32 = arm.gripper_shapes.len().max(1) as f32;
+        for shape in &arm.gripper_shapes {
+            physics.insert_collider(
+                collider_for(shape)
+                    .mass(arm.gripper_mass as f32 / palm_volume)
+                    .friction(GRIPPER_FRICTION)
+                    .friction_combine_rule(CoefficientCombineRule::Max)
+                    .collision_groups(groups::palm()),
+                Some(gripper),
+            );
+        }
+        let fingers = if params.kind.gripper_blocked() {
+            // Fetch's block_gripper: fingers held at 0; they are part of the palm body.
+            for (i, finger) in arm.fingers.iter().enumerate() {
+                for shape in &finger.shapes {
+                    let placed = LinkShape { origin: finger.origin * shape.origin, kind: shape.kind };
+                    physics.insert_collider(
+                        collider_for(&placed)
+                            .density(0.0)
+                            .friction(FINGER_FRICTION)
+                            .friction_combine_rule(CoefficientCombineRule::Max)
+                            .collision_groups(groups::finger(i)),
+                        Some(gripper),
+                    );
+                }
+            }
+            None
+        } else {
+            let mut bodies = Vec::new();
+            let mut joints = Vec::new();
+            for (i, finger) in arm.fingers.iter().enumerate() {
+                let opening = state.fingers[i];
+                let local = finger.origin * Translation3::from(finger.axis * opening);
+                let body = physics.insert_body(
+                    RigidBodyBuilder::dynamic()
+                        .pose(pose(&(gripper_pose * local)))
+                        .linvel(v3(state.gripper_velocity))
+                        .gravity_scale(0.0)
+                        .can_sleep(false),
+                );
+                let volume = finger.shapes.len() as f32;
+                for shape in &finger.shapes {
+                    physics.insert_collider(
+                        collider_for(shape)
+                            .mass(finger.mass as f32 / volume)
+                            .friction(FINGER_FRICTION)
+                            .friction_combine_rule(CoefficientCombineRule::Max)
+                            .collision_groups(groups::finger(i)),
+                        Some(body),
+                    );
+                }
+                let joint = PrismaticJointBuilder::new(v3(finger.axis))
+                    .local_anchor1(v3(finger.origin.translation.vector))
+                    .local_anchor2(Vector::ZERO)
+                    .limits([finger.lower as f32, finger.upper as f32])
+                    .motor_model(MotorModel::ForceBased)
+                    .motor_position(opening as f32, FINGER_STIFFNESS, FINGER_DAMPING)
+                    .motor_max_force(FINGER_MAX_FORCE)
+                    .contacts_enabled(false);
+                joints.push(physics.insert_impulse_joint(gripper, body, joint));
+                bodies.push(body);
+            }
+            Some(Fingers { bodies: [bodies[0], bodies[1]], joints: [joints[0], joints[1]] })
+        };
+
+        let base_xyz = params.base_position();
+        let base = Isometry3::translation(base_xyz[0], base_xyz[1], base_xyz[2]);
+        let base_body = physics.insert_body(RigidBodyBuilder::fixed().pose(pose(&base)));
+        for (_, shape) in &arm.base_shapes {
+            physics.insert_collider(collider_for(shape).collision_groups(groups::arm()), Some(base_body));
+        }
+        let (frames, _) = kinematics::forward(&arm, &base, &state.q);
+        let arm_links = arm
+            .chain
+            .iter()
+            .zip(&frames)
+            .map(|(joint, frame)| {
+                let body = physics.insert_body(RigidBodyBuilder::kinematic_position_based().pose(pose(frame)));
+                for shape in &joint.shapes {
+                    physics.insert_collider(collider_for(shape).collision_groups(groups::arm()), Some(body));
+                }
+                body
+            })
+            .collect();
+        let grip_target = state.gripper_position + g_rot * arm.grip_site;
+        World {
+            physics,
+            q_rest: state.q.clone(),
+            q: state.q.clone(),
+            arm,
+            params,
+            base,
+            gripper,
+            fingers,
+            object,
+            arm_links,
+            grip_target,
+        }
+    }
+
+    pub fn params(&self) -> &SceneParams {
+        &self.params
+    }
+    pub fn arm(&self) -> &ArmModel {
+        &self.arm
+    }
+    pub fn base(&self) -> &Isometry3<f64> {
+        &self.base
+    }
+    /// Current arm joint angles.
+    pub fn joint_angles(&self) -> &[f64] {
+        &self.q
+    }
+    /// Sets the posture the IK's redundant degree of freedom is pulled towards.
+    pub fn set_rest_posture(&mut self, q: &[f64]) {
+        self.q_rest = q.to_vec();
+    }
+
+    /// The grip point offset from the gripper-link origin, in world coordinates.
+    fn grip_offset(&self) -> Vector3<f64> {
+        gripper_rotation() * self.arm.grip_site
+    }
+
+    fn body(&self, h: RigidBodyHandle) -> &RigidBody {
+        &self.physics.bodies[h]
+    }
+
+    /// World position of the grip point (Fetch's `robot0:grip` site).
+    pub fn grip_position(&self) -> Vector3<f64> {
+        nv(self.body(self.gripper).translation()) + self.grip_offset()
+    }
+    /// Velocity of the grip point (m/s); the gripper does not rotate.
+    pub fn grip_velocity(&self) -> Vector3<f64> {
+        nv(self.body(self.gripper).linvel())
+    }
+    pub fn grip_target(&self) -> Vector3<f64> {
+        self.grip_target
+    }
+
+    /// Finger joint positions and velocities (right, left): opening of each finger (m).
+    pub fn fingers(&self) -> ([f64; 2], [f64; 2]) {
+        let Some(f) = &self.fingers else { return ([0.0; 2], [0.0; 2]) };
+        let palm = self.body(self.gripper);
+        let palm_pose = palm.position();
+        let mut q = [0.0; 2];
+        let mut qd = [0.0; 2];
+        for i in 0..2 {
+            let finger = self.body(f.bodies[i]);
+            let model = &self.arm.fingers[i];
+            let local = palm_pose.inverse_transform_point(finger.translation());
+            q[i] = (nv(local) - model.origin.translation.vector).dot(&model.axis);
+            let rel = palm_pose.inverse_transform_vector(finger.linvel() - palm.linvel());
+            qd[i] = nv(rel).dot(&model.axis);
+        }
+        (q, qd)
+    }
+
+    pub fn object_state(&self) -> Option<ObjectState> {
+        self.object.map(|h| {
+            let b = self.body(h);
+            ObjectState {
+                position: nv(b.translation()),
+                rotation: nrot(*b.rotation()),
+                linvel: nv(b.linvel()),
+                angvel: nv(b.angvel()),
+            }
+        })
+    }
+
+    /// Sets the Cartesian target of the grip point and, when the gripper is not
+    /// blocked, the fingers' target opening (m, per finger).
+    pub fn set_targets(&mut self, grip_target: Vector3<f64>, finger_target: Option<f64>) {
+        self.grip_target = grip_target;
+        if let (Some(f), Some(target)) = (&self.fingers, finger_target) {
+            for i in 0..2 {
+                let model = &self.arm.fingers[i];
+                let target = target.clamp(model.lower, model.upper) as f32;
+                if let Some(joint) = self.physics.impulse_joints.get_mut(f.joints[i], true) {
+                    joint.data.set_motor_position(JointAxis::LinX, target, FINGER_STIFFNESS, FINGER_DAMPING);
+                }
+            }
+        }
+    }
+
+    /// Runs one physics step: steers the gripper towards its target, then steps Rapier.
+    pub fn physics_step(&mut self) {
+        let p = self.grip_position();
+        let v = self.grip_velocity();
+        let accel = (self.grip_target - p) * (TRACK_OMEGA * TRACK_OMEGA) - v * (2.0 * TRACK_ZETA * TRACK_OMEGA);
+        let v_new = v + accel * PHYSICS_DT;
+        self.physics.bodies[self.gripper].set_linvel(v3(v_new), true);
+        self.physics.step();
+    }
+
+    /// Places the arm's links on the gripper by inverse kinematics. Returns the IK's
+    /// remaining position error (m).
+    pub fn follow_gripper(&mut self, settings: &IkSettings) -> f64 {
+        let target = Isometry3::from_parts(Translation3::from(nv(self.body(self.gripper).translation())), gripper_rotation());
+        let err = kinematics::solve(&self.arm, &self.base, &target, &mut self.q, &self.q_rest, settings);
+        let (frames, _) = kinematics::forward(&self.arm, &self.base, &self.q);
+        for (handle, frame) in self.arm_links.iter().zip(&frames) {
+            self.physics.bodies[*handle].set_next_kinematic_position(pose(frame));
+        }
+        err
+    }
+
+    /// Everything needed to rebuild this world as it is now.
+    pub fn state(&self) -> WorldState {
+        WorldState {
+            gripper_position: nv(self.body(self.gripper).translation()),
+            gripper_velocity: self.grip_velocity(),
+            fingers: self.fingers().0,
+            object: self.object_state(),
+            q: self.q.clone(),
+        }
+    }
+
+    /// World shapes of the robot (base, links, palm, fingers), the table and the object.
+    pub fn shapes(&self) -> Vec<ShapeInstance> {
+        let mut out = Vec::new();
+        let t = self.params.table;
+        out.push(instance(
+            "table".into(),
+            ShapeKind::Box { half_extents: t.half_extents.map(|x| x as f32) },
+            &Isometry3::translation(t.center[0], t.center[1], t.center[2]),
+            [0.62, 0.47, 0.33, 1.0],
+        ));
+        for (i, (link, shape)) in self.arm.base_shapes.iter().enumerate() {
+            out.push(instance(format!("arm/{link}/{i}"), shape.kind, &(self.base * shape.origin), [0.75, 0.75, 0.78, 1.0]));
+        }
+        let (frames, _) = kinematics::forward(&self.arm, &self.base, &self.q);
+        for (joint, frame) in self.arm.chain.iter().zip(&frames) {
+            for (i, shape) in joint.shapes.iter().enumerate() {
+                let color = if joint.link_name.contains("roll") { [0.85, 0.85, 0.88, 1.0] } else { [0.25, 0.35, 0.65, 1.0] };
+                out.push(instance(format!("arm/{}/{i}", joint.link_name), shape.kind, &(frame * shape.origin), color));
+            }
+        }
+        let palm = self.body(self.gripper).position();
+        let palm_iso = Isometry3::from_parts(Translation3::from(nv(palm.translation)), nrot(palm.rotation));
+        for (i, shape) in self.arm.gripper_shapes.iter().enumerate() {
+            out.push(instance(format!("gripper/palm/{i}"), shape.kind, &(palm_iso * shape.origin), [0.2, 0.2, 0.22, 1.0]));
+        }
+        let (q, _) = self.fingers();
+        for (f, finger) in self.arm.fingers.iter().enumerate() {
+            let local = finger.origin * Translation3::from(finger.axis * q[f]);
+            for (i, shape) in finger.shapes.iter().enumerate() {
+                out.push(instance(format!("gripper/finger{f}/{i}"), shape.kind, &(palm_iso * local * shape.origin), [0.1, 0.1, 0.1, 1.0]));
+            }
+        }
+        if let (Some(o), Some(shape)) = (self.object_state(), self.params.object) {
+            let kind = match shape {
+                ObjectShape::Cube { half } => ShapeKind::Box { half_extents: [half as f32; 3] },
+                ObjectShape::Puck { radius, half_height } => ShapeKind::Cylinder { radius: radius as f32, half_height: half_height as f32 },
+            };
+            out.push(instance("object".into(), kind, &Isometry3::from_parts(Translation3::from(o.position), o.rotation), [0.95, 0.75, 0.1, 1.0]));
+        }
+        out
+    }
+
+    /// Whether any arm link (base and torso excluded) overlaps the table.
+    pub fn arm_intersects_table(&self) -> bool {
+        let t = self.params.table;
+        let table_shape = Cuboid::new(Vector::new(t.half_extents[0] as f32, t.half_extents[1] as f32, t.half_extents[2] as f32));
+        let table_pose = Pose::from_translation(Vector::new(t.center[0] as f32, t.center[1] as f32, t.center[2] as f32));
+        let (frames, _) = kinematics::forward(&self.arm, &self.base, &self.q);
+        self.arm.chain.iter().zip(&frames).any(|(joint, frame)| {
+            joint.shapes.iter().any(|s| {
+                let c = collider_for(s).build();
+                let world = pose(frame) * *c.position();
+                rapier3d::parry::query::intersection_test(&table_pose, &table_shape, &world, c.shape()).map(|hit| hit.intersecting).unwrap_or(false)
+            })
+        })
+    }
+}
+
+fn instance(name: String, kind: ShapeKind, iso: &Isometry3<f64>, color: [f32; 4]) -> ShapeInstance {
+    let t = iso.translation.vector;
+    let q = iso.rotation.quaternion().coords;
+    ShapeInstance {
+        name,
+        kind,
+        position: [t.x as f32, t.y as f32, t.z as f32],
+        rotation: [q.x as f32, q.y as f32, q.z as f32, q.w as f32],
+        color,
+    }
+}
