@@ -33,10 +33,12 @@ pub const ENV_DT: f64 = PHYSICS_DT * SUBSTEPS as f64;
 /// Gripper tracking spring: natural frequency (rad/s) and damping ratio.
 const TRACK_OMEGA: f64 = 30.0;
 const TRACK_ZETA: f64 = 0.7;
-/// Finger position motors: stiffness (N/m), damping (N s/m), force cap (N).
-const FINGER_STIFFNESS: f32 = 5000.0;
+/// Finger position motors: stiffness (N/m), damping (N s/m), force cap (N). A closed
+/// grip on the 5 cm block squeezes with 2000 x 0.025 = 50 N per finger, below the cap,
+/// so the centring term below keeps working while the block is held.
+const FINGER_STIFFNESS: f32 = 2000.0;
 const FINGER_DAMPING: f32 = 60.0;
-const FINGER_MAX_FORCE: f32 = 60.0;
+const FINGER_MAX_FORCE: f32 = 200.0;
 const FINGER_FRICTION: f32 = 1.0;
 const GRIPPER_FRICTION: f32 = 1.0;
 const CONTACT_HZ: f32 = 120.0;
@@ -118,6 +120,8 @@ pub struct World {
     q_rest: Vec<f64>,
     /// Cartesian target of the grip point.
     grip_target: Vector3<f64>,
+    /// Commanded opening of each finger (m).
+    finger_command: f64,
 }
 
 fn v3(v: Vector3<f64>) -> Vector {
@@ -161,6 +165,10 @@ impl World {
         physics.integration_parameters.dt = PHYSICS_DT as f32;
         // Keep resting contacts within about a millimetre (the default allows 5 mm).
         physics.integration_parameters.normalized_allowed_linear_error = 0.001;
+        // Speculative contacts reach only 2 mm (default 20 mm): with the default, an open
+        // finger passing 2 cm beside the block's top edge got contacts that held the
+        // gripper up (issue found by the pick-and-place expert; see tests).
+        physics.integration_parameters.normalized_prediction_distance = 0.002;
         // Stiffer contacts than Rapier's defaults (30 Hz, damping ratio 10): 120 Hz, 5, so that a
         // squeezed block is not sunk into by the fingers.
         physics.integration_parameters.contact_softness = SpringCoefficients::new(CONTACT_HZ, CONTACT_DAMPING);
@@ -319,6 +327,7 @@ impl World {
             object,
             arm_links,
             grip_target,
+            finger_command: state.fingers[0].max(state.fingers[1]),
         }
     }
 
@@ -395,13 +404,24 @@ impl World {
     /// blocked, the fingers' target opening (m, per finger).
     pub fn set_targets(&mut self, grip_target: Vector3<f64>, finger_target: Option<f64>) {
         self.grip_target = grip_target;
-        if let (Some(f), Some(target)) = (&self.fingers, finger_target) {
-            for i in 0..2 {
-                let model = &self.arm.fingers[i];
-                let target = target.clamp(model.lower, model.upper) as f32;
-                if let Some(joint) = self.physics.impulse_joints.get_mut(f.joints[i], true) {
-                    joint.data.set_motor_position(JointAxis::LinX, target, FINGER_STIFFNESS, FINGER_DAMPING);
-                }
+        if let Some(target) = finger_target {
+            let model = &self.arm.fingers[0];
+            self.finger_command = target.clamp(model.lower, model.upper);
+        }
+    }
+
+    /// Drives the fingers towards the commanded opening, and towards each other's mirror
+    /// image: a parallel gripper's fingers are coupled, so a held block stays centred
+    /// instead of sliding along the closing axis when the gripper accelerates sideways.
+    fn drive_fingers(&mut self) {
+        let Some(f) = &self.fingers else { return };
+        let joints = f.joints;
+        let (q, _) = self.fingers();
+        for i in 0..2 {
+            let mirror_error = 0.5 * (q[i] - q[1 - i]);
+            let target = (self.finger_command - mirror_error) as f32;
+            if let Some(joint) = self.physics.impulse_joints.get_mut(joints[i], true) {
+                joint.data.set_motor_position(JointAxis::LinX, target, FINGER_STIFFNESS, FINGER_DAMPING);
             }
         }
     }
@@ -413,6 +433,7 @@ impl World {
         let accel = (self.grip_target - p) * (TRACK_OMEGA * TRACK_OMEGA) - v * (2.0 * TRACK_ZETA * TRACK_OMEGA);
         let v_new = v + accel * PHYSICS_DT;
         self.physics.bodies[self.gripper].set_linvel(v3(v_new), true);
+        self.drive_fingers();
         self.physics.step();
     }
 
@@ -508,3 +529,4 @@ fn instance(name: String, kind: ShapeKind, iso: &Isometry3<f64>, color: [f32; 4]
         color,
     }
 }
+

@@ -1,0 +1,293 @@
+//! Scripted experts: proportional controllers on the observation, one per scene.
+//!
+//! They read only what a policy sees (the observation dict), so their trajectories are
+//! honest state-only demonstrations for the macro curriculum.
+use crate::env::{FetchEnv, GoalEnv, GoalObs, MAX_EPISODE_STEPS};
+use crate::error::Result;
+use crate::scene::SceneKind;
+use crate::trajectory::Trajectory;
+
+/// Speed of the gripper at |a| = 1 in steady motion (m/s): 0.032 m per 0.04 s step.
+const FULL_SPEED: f64 = 0.8;
+/// Gain from position error (m) to action.
+const GAIN: f64 = 20.0;
+/// Deceleration of the puck on the slide table (m/s^2), measured in this world
+/// (friction 0.1; see the `puck_slides_further_than_block` test).
+const PUCK_DECELERATION: f64 = 0.98;
+
+/// A scripted policy.
+pub trait Expert: Send {
+    /// Called at every reset.
+    fn reset(&mut self) {}
+    fn act(&mut self, obs: &GoalObs) -> [f64; 4];
+}
+
+/// The expert for a scene.
+pub fn expert_for(kind: SceneKind) -> Box<dyn Expert> {
+    match kind {
+        SceneKind::Reach => Box::new(ReachExpert),
+        SceneKind::Push | SceneKind::PushHard | SceneKind::PushFar => Box::new(PushExpert),
+        SceneKind::Slide | SceneKind::SlideHard | SceneKind::SlideFar => Box::new(SlideExpert::default()),
+        SceneKind::PickAndPlace => Box::new(PickExpert::default()),
+        SceneKind::Receptor => Box::new(PickExpert { via_receptor: true, ..PickExpert::default() }),
+    }
+}
+
+type V3 = [f64; 3];
+
+fn sub(a: V3, b: V3) -> V3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn xy_dist(a: V3, b: V3) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+fn v3(s: &[f64]) -> V3 {
+    [s[0], s[1], s[2]]
+}
+
+/// Proportional move towards `target`, clipped per axis.
+fn toward(grip: V3, target: V3, gripper: f64) -> [f64; 4] {
+    let d = sub(target, grip);
+    [(d[0] * GAIN).clamp(-1.0, 1.0), (d[1] * GAIN).clamp(-1.0, 1.0), (d[2] * GAIN).clamp(-1.0, 1.0), gripper]
+}
+
+/// An action that moves at `speed` (m/s) along the xy direction `dir` while holding
+/// height `z`, scaled down as a whole if one axis would saturate.
+fn velocity_action(grip: V3, dir: [f64; 2], speed: f64, z: f64) -> [f64; 4] {
+    let mut a = [dir[0] * speed / FULL_SPEED, dir[1] * speed / FULL_SPEED];
+    let peak = a[0].abs().max(a[1].abs());
+    if peak > 1.0 {
+        a = [a[0] / peak, a[1] / peak];
+    }
+    [a[0], a[1], ((z - grip[2]) * GAIN).clamp(-1.0, 1.0), -1.0]
+}
+
+struct ReachExpert;
+
+impl Expert for ReachExpert {
+    fn act(&mut self, obs: &GoalObs) -> [f64; 4] {
+        toward(v3(&obs.observation), obs.desired_goal, -1.0)
+    }
+}
+
+/// Pushes the object along the line to the goal: gets behind it (from above, so as
+/// not to knock it), then pushes; re-approaches when the object drifts off the line.
+struct PushExpert;
+
+/// Where the grip point goes to push: this far behind the object's centre.
+const PUSH_STANDOFF: f64 = 0.05;
+
+impl Expert for PushExpert {
+    fn act(&mut self, obs: &GoalObs) -> [f64; 4] {
+        let o = &obs.observation;
+        let grip = v3(o);
+        let obj = v3(&o[3..]);
+        let goal = obs.desired_goal;
+        let to_goal = [goal[0] - obj[0], goal[1] - obj[1]];
+        let dist = to_goal[0].hypot(to_goal[1]);
+        let low = obj[2] - 0.01;
+        let high = obj[2] + 0.07;
+        if dist < 0.01 {
+            return toward(grip, [grip[0], grip[1], high], -1.0);
+        }
+        let dir = [to_goal[0] / dist, to_goal[1] / dist];
+        let behind = [obj[0] - dir[0] * PUSH_STANDOFF, obj[1] - dir[1] * PUSH_STANDOFF, low];
+        // Lateral offset of the grip point from the push line, and how far behind it is.
+        let rel = [grip[0] - obj[0], grip[1] - obj[1]];
+        let along = rel[0] * dir[0] + rel[1] * dir[1];
+        let lateral = (rel[0] * dir[1] - rel[1] * dir[0]).abs();
+        let in_line = lateral < 0.012 && along < -0.02 && along > -0.08 && grip[2] < obj[2] + 0.02;
+        if in_line {
+            // Push: aim past the object's centre, towards the point that puts it on the goal.
+            let push_to = [goal[0] - dir[0] * (PUSH_STANDOFF - 0.01), goal[1] - dir[1] * (PUSH_STANDOFF - 0.01), low];
+            let lat_fix = [obj[0] - dir[0] * (-along), obj[1] - dir[1] * (-along)];
+            let mut a = toward(grip, push_to, -1.0);
+            a[0] = (a[0] + (lat_fix[0] - grip[0]) * GAIN).clamp(-1.0, 1.0);
+            a[1] = (a[1] + (lat_fix[1] - grip[1]) * GAIN).clamp(-1.0, 1.0);
+            return a;
+        }
+        let near_object = xy_dist(grip, obj) < 0.07;
+        if near_object && grip[2] < high - 0.02 && xy_dist(grip, behind) > 0.015 {
+            // Too close and too low to move sideways without knocking it: rise first.
+            return toward(grip, [grip[0], grip[1], high], -1.0);
+        }
+        if xy_dist(grip, behind) > 0.015 {
+            return toward(grip, [behind[0], behind[1], high.max(grip[2].min(high + 0.2))], -1.0);
+        }
+        toward(grip, behind, -1.0)
+    }
+}
+
+/// Strikes the puck so that it coasts to the goal: gets a run-up behind it, then moves
+/// at the speed whose coasting distance equals the remaining distance.
+#[derive(Default)]
+struct SlideExpert {
+    striking: bool,
+    released: bool,
+}
+
+impl Expert for SlideExpert {
+    fn reset(&mut self) {
+        *self = SlideExpert::default();
+    }
+    fn act(&mut self, obs: &GoalObs) -> [f64; 4] {
+        let o = &obs.observation;
+        let grip = v3(o);
+        let puck = v3(&o[3..]);
+        let goal = obs.desired_goal;
+        let to_goal = [goal[0] - puck[0], goal[1] - puck[1]];
+        let dist = to_goal[0].hypot(to_goal[1]);
+        let dir = if dist > 1e-6 { [to_goal[0] / dist, to_goal[1] / dist] } else { [1.0, 0.0] };
+        let low = puck[2] - 0.005;
+        let high = puck[2] + 0.07;
+        if self.released {
+            return [0.0, 0.0, ((high - grip[2]) * GAIN).clamp(-1.0, 1.0), -1.0];
+        }
+        let rel = [grip[0] - puck[0], grip[1] - puck[1]];
+        let along = rel[0] * dir[0] + rel[1] * dir[1];
+        let lateral = (rel[0] * dir[1] - rel[1] * dir[0]).abs();
+        if self.striking {
+            // Relative speed of puck and grip along the line (obs 14..16 is (v_obj - v_grip) dt).
+            let separating = (o[14] * dir[0] + o[15] * dir[1]) / crate::world::ENV_DT;
+            if along < -0.07 && separating > 0.05 {
+                self.released = true;
+                return [0.0, 0.0, 0.0, -1.0];
+            }
+            let speed = (2.0 * PUCK_DECELERATION * (dist - 0.01).max(0.0)).sqrt();
+            let mut a = velocity_action(grip, dir, speed, low);
+            let lat_fix = [puck[0] - dir[0] * (-along) - grip[0], puck[1] - dir[1] * (-along) - grip[1]];
+            a[0] = (a[0] + lat_fix[0] * GAIN).clamp(-1.0, 1.0);
+            a[1] = (a[1] + lat_fix[1] * GAIN).clamp(-1.0, 1.0);
+            return a;
+        }
+        let run_up = [puck[0] - dir[0] * 0.12, puck[1] - dir[1] * 0.12, low];
+        if xy_dist(grip, run_up) < 0.01 && grip[2] < puck[2] + 0.01 && lateral < 0.01 {
+            self.striking = true;
+            return velocity_action(grip, dir, 0.0, low);
+        }
+        if xy_dist(grip, puck) < 0.07 && grip[2] < high - 0.02 && xy_dist(grip, run_up) > 0.01 {
+            return toward(grip, [grip[0], grip[1], high], -1.0);
+        }
+        if xy_dist(grip, run_up) > 0.01 {
+            return toward(grip, [run_up[0], run_up[1], high], -1.0);
+        }
+        toward(grip, run_up, -1.0)
+    }
+}
+
+/// Baselines' scripted pick-and-place (FETCH_SPEC §2.6), as a small state machine:
+/// open above the object, descend, close, then carry (through the receptor first when
+/// asked); if the object is lost, start over.
+#[derive(Default)]
+struct PickExpert {
+    via_receptor: bool,
+    phase: PickPhase,
+    /// The object's height when grasped (it starts on the table).
+    table_height: f64,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+enum PickPhase {
+    #[default]
+    Approach,
+    Descend,
+    Close(usize),
+    Carry,
+}
+
+/// Env steps the fingers get to close before lifting.
+const CLOSE_STEPS: usize = 4;
+
+impl Expert for PickExpert {
+    fn reset(&mut self) {
+        self.phase = PickPhase::Approach;
+    }
+    fn act(&mut self, obs: &GoalObs) -> [f64; 4] {
+        let o = &obs.observation;
+        let grip = v3(o);
+        let obj = v3(&o[3..]);
+        let held = xy_dist(grip, obj) < 0.02 && (grip[2] - obj[2]).abs() < 0.02;
+        match self.phase {
+            PickPhase::Approach => {
+                let above = [obj[0], obj[1], obj[2] + 0.05];
+                if xy_dist(grip, obj) < 0.008 && (grip[2] - above[2]).abs() < 0.02 {
+                    self.phase = PickPhase::Descend;
+                }
+                if grip[2] < obj[2] + 0.04 && xy_dist(grip, obj) > 0.03 {
+                    // Low and beside the object: rise before moving over it.
+                    return toward(grip, [grip[0], grip[1], above[2]], 1.0);
+                }
+                toward(grip, above, 1.0)
+            }
+            PickPhase::Descend => {
+                if (grip[2] - obj[2]).abs() < 0.006 {
+                    self.phase = PickPhase::Close(0);
+                }
+                if xy_dist(grip, obj) > 0.02 {
+                    self.phase = PickPhase::Approach;
+                }
+                toward(grip, obj, 1.0)
+            }
+            PickPhase::Close(n) => {
+                if n == 0 {
+                    self.table_height = obj[2];
+                }
+                self.phase = if n + 1 >= CLOSE_STEPS { PickPhase::Carry } else { PickPhase::Close(n + 1) };
+                [0.0, 0.0, 0.0, -1.0]
+            }
+            PickPhase::Carry => {
+                if !held {
+                    self.phase = PickPhase::Approach;
+                    return toward(grip, [grip[0], grip[1], grip[2] + 0.05], 1.0);
+                }
+                let target = if self.via_receptor && o[28] < 0.5 {
+                    // Into the receptor site, just above the table.
+                    [o[25], o[26], o[27] + 0.015]
+                } else {
+                    obs.desired_goal
+                };
+                // Lift clear of the table before travelling sideways.
+                let clear = self.table_height + 0.02;
+                let waypoint = if xy_dist(obj, target) > 0.03 && obj[2] < clear && target[2] > obj[2] - 0.01 {
+                    [obj[0], obj[1], clear + 0.01]
+                } else {
+                    target
+                };
+                let offset = sub(grip, obj);
+                toward(grip, [waypoint[0] + offset[0], waypoint[1] + offset[1], waypoint[2] + offset[2]], -1.0)
+            }
+        }
+    }
+}
+
+/// Runs one expert episode from `seed` and records it.
+pub fn run_episode(env: &mut FetchEnv, expert: &mut dyn Expert, seed: u64) -> Result<Trajectory> {
+    expert.reset();
+    let mut obs = env.reset(Some(seed));
+    let mut t = Trajectory {
+        scene: env.kind().name().to_string(),
+        seed,
+        observations: vec![obs.observation.clone()],
+        achieved_goals: vec![obs.achieved_goal],
+        desired_goals: vec![obs.desired_goal],
+        dense_rewards: vec![crate::env::dense_reward(&obs.achieved_goal, &obs.desired_goal)],
+        actions: Vec::with_capacity(MAX_EPISODE_STEPS),
+        rewards: Vec::with_capacity(MAX_EPISODE_STEPS),
+        successes: Vec::with_capacity(MAX_EPISODE_STEPS),
+    };
+    loop {
+        let action = expert.act(&obs);
+        let step = env.step(&action)?;
+        obs = step.obs;
+        t.actions.push(action);
+        t.rewards.push(step.reward);
+        t.successes.push(step.info.is_success);
+        t.observations.push(obs.observation.clone());
+        t.achieved_goals.push(obs.achieved_goal);
+        t.desired_goals.push(obs.desired_goal);
+        t.dense_rewards.push(crate::env::dense_reward(&obs.achieved_goal, &obs.desired_goal));
+        if step.truncated || step.terminated {
+            return Ok(t);
+        }
+    }
+}
