@@ -227,7 +227,7 @@ impl Parser<'_> {
                             base_shapes.push((child.name.clone(), LinkShape { origin: origin * s.origin, kind: s.kind }));
                         }
                     } else if child.name != GRIPPER_LINK && !child.collision.is_empty() {
-                        return Err(self.invalid(element, "a fixed link with collision shapes inside the arm chain is not supported"));
+                        return Err(self.invalid(element, format!("a fixed link with collision shapes inside the arm chain is not supported (the chain must end at {GRIPPER_LINK})")));
                     }
                 }
                 urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {

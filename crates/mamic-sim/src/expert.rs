@@ -74,14 +74,74 @@ impl Expert for ReachExpert {
 /// not to knock it), then pushes; re-approaches when the object drifts off the line.
 struct PushExpert;
 
-/// Where the grip point goes to push: this far behind the object's centre.
-const PUSH_STANDOFF: f64 = 0.05;
+/// Half extents of the closed fingertips in the horizontal plane (world x, y): the
+/// finger boxes are 0.027 m deep along x and the two together 0.028 m wide along y.
+const FINGERTIP_HALF: [f64; 2] = [0.0135, 0.014];
+/// Half size of the pushed cube.
+const BLOCK_HALF: f64 = 0.025;
+/// Gap left between fingertips and block when getting behind it.
+const PUSH_CLEARANCE: f64 = 0.01;
+/// The arm's reach at table height in the push scenes: a circle about the shoulder
+/// (robot base at x = 0.692, y = 0.744) that the grip point stays inside, less a margin.
+/// Objects near the far edge cannot be pushed straight back towards the robot.
+const PUSH_REACH_CENTER: [f64; 2] = [0.7246, 0.7441];
+const PUSH_REACH_RADIUS: f64 = 0.77;
+/// Largest angle between the contact face's push direction and the way the pusher
+/// moves: within the friction cone (friction 1, 45 degrees) with a margin, friction
+/// drags the block along.
+const MAX_DRAG_ANGLE: f64 = 0.6;
+
+/// How far behind the object's centre the grip point must stand, pushing along `dir`,
+/// for the fingertips to clear the block (both are boxes, so it depends on the angle
+/// between `dir` and the block's faces; `yaw` is the block's rotation about z).
+fn push_standoff(dir: [f64; 2], yaw: f64) -> f64 {
+    let (s, c) = yaw.sin_cos();
+    // The direction in the block's frame, for the block's extent along it.
+    let local = [dir[0] * c + dir[1] * s, -dir[0] * s + dir[1] * c];
+    let block = BLOCK_HALF * (local[0].abs() + local[1].abs());
+    let fingers = FINGERTIP_HALF[0] * dir[0].abs() + FINGERTIP_HALF[1] * dir[1].abs();
+    block + fingers + PUSH_CLEARANCE
+}
+
+fn rotate(v: [f64; 2], angle: f64) -> [f64; 2] {
+    let (s, c) = angle.sin_cos();
+    [v[0] * c - v[1] * s, v[0] * s + v[1] * c]
+}
+
+fn reachable(p: [f64; 2]) -> bool {
+    (p[0] - PUSH_REACH_CENTER[0]).hypot(p[1] - PUSH_REACH_CENTER[1]) <= PUSH_REACH_RADIUS
+}
+
+/// The push line and the way to move along it: towards the goal, unless standing behind
+/// the object for that would take the grip point out of the arm's reach; then the
+/// nearest direction whose standing point is reachable, and a motion turned from it
+/// towards the goal as far as friction drags the block. That brings the object back
+/// into reach, and the line turns to the goal as it goes.
+fn push_directions(obj: V3, goal_dir: [f64; 2], yaw: f64) -> ([f64; 2], [f64; 2]) {
+    const STEP: f64 = 5.0 * std::f64::consts::PI / 180.0;
+    for k in 0..=18 {
+        for sign in [1.0, -1.0] {
+            let angle = sign * k as f64 * STEP;
+            let dir = rotate(goal_dir, angle);
+            let s = push_standoff(dir, yaw);
+            if reachable([obj[0] - dir[0] * s, obj[1] - dir[1] * s]) {
+                let back = -angle.clamp(-MAX_DRAG_ANGLE, MAX_DRAG_ANGLE);
+                return (dir, rotate(dir, back));
+            }
+            if k == 0 {
+                break;
+            }
+        }
+    }
+    (goal_dir, goal_dir)
+}
 
 impl Expert for PushExpert {
     fn act(&mut self, obs: &GoalObs) -> [f64; 4] {
         let o = &obs.observation;
         let grip = v3(o);
         let obj = v3(&o[3..]);
+        let yaw = o[13];
         let goal = obs.desired_goal;
         let to_goal = [goal[0] - obj[0], goal[1] - obj[1]];
         let dist = to_goal[0].hypot(to_goal[1]);
@@ -90,28 +150,36 @@ impl Expert for PushExpert {
         if dist < 0.01 {
             return toward(grip, [grip[0], grip[1], high], -1.0);
         }
-        let dir = [to_goal[0] / dist, to_goal[1] / dist];
-        let behind = [obj[0] - dir[0] * PUSH_STANDOFF, obj[1] - dir[1] * PUSH_STANDOFF, low];
+        let goal_dir = [to_goal[0] / dist, to_goal[1] / dist];
+        let (dir, motion) = push_directions(obj, goal_dir, yaw);
+        let standoff = push_standoff(dir, yaw);
+        let behind = [obj[0] - dir[0] * standoff, obj[1] - dir[1] * standoff, low];
         // Lateral offset of the grip point from the push line, and how far behind it is.
         let rel = [grip[0] - obj[0], grip[1] - obj[1]];
         let along = rel[0] * dir[0] + rel[1] * dir[1];
         let lateral = (rel[0] * dir[1] - rel[1] * dir[0]).abs();
-        let in_line = lateral < 0.012 && along < -0.02 && along > -0.08 && grip[2] < obj[2] + 0.02;
+        let in_line = lateral < 0.012 && along < -0.02 && along > -standoff - 0.03 && grip[2] < obj[2] + 0.02;
         if in_line {
-            // Push: aim past the object's centre, towards the point that puts it on the goal.
-            let push_to = [goal[0] - dir[0] * (PUSH_STANDOFF - 0.01), goal[1] - dir[1] * (PUSH_STANDOFF - 0.01), low];
+            // Push: aim past the object's centre, towards the point that puts it on the
+            // goal (or, while the direction is reach-limited, just ahead along it).
+            let push_to = if dir == goal_dir {
+                let s = standoff - 0.01;
+                [goal[0] - dir[0] * s, goal[1] - dir[1] * s, low]
+            } else {
+                [grip[0] + motion[0] * 0.05, grip[1] + motion[1] * 0.05, low]
+            };
             let lat_fix = [obj[0] - dir[0] * (-along), obj[1] - dir[1] * (-along)];
             let mut a = toward(grip, push_to, -1.0);
             a[0] = (a[0] + (lat_fix[0] - grip[0]) * GAIN).clamp(-1.0, 1.0);
             a[1] = (a[1] + (lat_fix[1] - grip[1]) * GAIN).clamp(-1.0, 1.0);
             return a;
         }
-        let near_object = xy_dist(grip, obj) < 0.07;
+        let near_object = xy_dist(grip, obj) < standoff + 0.025;
         if near_object && grip[2] < high - 0.02 && xy_dist(grip, behind) > 0.015 {
             // Too close and too low to move sideways without knocking it: rise first.
             return toward(grip, [grip[0], grip[1], high], -1.0);
         }
-        if xy_dist(grip, behind) > 0.015 {
+        if xy_dist(grip, behind) > 0.008 {
             return toward(grip, [behind[0], behind[1], high.max(grip[2].min(high + 0.2))], -1.0);
         }
         toward(grip, behind, -1.0)

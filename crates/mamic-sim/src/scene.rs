@@ -81,6 +81,11 @@ impl SceneKind {
         })
     }
 
+    /// The paper's variants: the goal is never already satisfied at reset.
+    pub fn never_solved_at_reset(self) -> bool {
+        matches!(self, SceneKind::PushHard | SceneKind::SlideHard | SceneKind::PushFar | SceneKind::SlideFar | SceneKind::Receptor)
+    }
+
     pub fn has_object(self) -> bool {
         self != SceneKind::Reach
     }
@@ -231,8 +236,8 @@ impl SceneParams {
         };
         let gripper_start = match kind {
             // Far scenes: the gripper starts high above the robot-side edge of the table,
-            // anywhere across its width: 0.25-0.75 m from the object.
-            PushFar => Some(Region { lo: [1.00, 0.45, 0.65], hi: [1.12, 1.05, 0.85] }),
+            // anywhere across its width: at least 10 cm (xy) and 0.25 m from the object.
+            PushFar => Some(Region { lo: [0.98, 0.45, 0.65], hi: [1.09, 1.05, 0.85] }),
             SlideFar => Some(Region { lo: [0.62, 0.45, 0.65], hi: [0.75, 1.05, 0.85] }),
             _ => None,
         };
@@ -296,7 +301,7 @@ pub fn sample_reset(p: &SceneParams, rng: &mut Rng, gripper: [f64; 3], height: f
         }
         object_xy = Some(xy);
     }
-    let goal = match p.kind {
+    let draw_goal = |rng: &mut Rng| match p.kind {
         Reach => [gx + rng.uniform(-0.15, 0.15), gy + rng.uniform(-0.15, 0.15), gz + rng.uniform(-0.15, 0.15)],
         PushHard => {
             let x = gx + rng.uniform(-0.15, 0.15);
@@ -328,6 +333,14 @@ pub fn sample_reset(p: &SceneParams, rng: &mut Rng, gripper: [f64; 3], height: f
             [x, y, z]
         }
     };
+    let mut goal = draw_goal(rng);
+    // The paper's variants never start with the task solved (Fetch's own scenes may, as
+    // Fetch's do). Hard and receptor scenes cannot by construction; far scenes redraw.
+    if let (true, Some([ox, oy])) = (p.kind.never_solved_at_reset(), object_xy) {
+        while (goal[0] - ox).hypot(goal[1] - oy).hypot(goal[2] - height) < p.distance_threshold {
+            goal = draw_goal(rng);
+        }
+    }
     let receptor = p.receptor.map(|spec| {
         let obj = object_xy.expect("the receptor scene has an object");
         loop {

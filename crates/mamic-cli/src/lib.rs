@@ -1,0 +1,273 @@
+//! The `mamic` command line, as a library so that end-to-end tests can drive it in-process.
+use anyhow::{bail, Context, Result};
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use mamic_sim::expert::{expert_for, run_episode};
+use mamic_sim::render::{write_gif, write_png, RenderOptions};
+use mamic_sim::rng::Rng;
+use mamic_sim::snapshot::SceneSnapshot;
+use mamic_sim::vec_env::VecEnv;
+use mamic_sim::{AirGoals, FetchEnv, GoalEnv, SceneConfig, SceneKind};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+mod bench;
+
+#[derive(Parser)]
+#[command(name = "mamic", version, about = "Goal-conditioned robot learning with curricula (MaMiC) on a Rapier Fetch-like arm")]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List the scenes.
+    Scenes,
+    /// Run the scripted expert and write state-only demonstrations to MCAP.
+    Demo {
+        #[command(flatten)]
+        scene: SceneArgs,
+        /// Number of episodes.
+        #[arg(long, default_value_t = 100)]
+        episodes: u64,
+        /// Seed of the first episode; episode i uses seed + i.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Output file (.mcap).
+        #[arg(short, long)]
+        out: PathBuf,
+    },
+    /// Draw a frame (.png) or an animated episode (.gif), headless.
+    Render {
+        #[command(flatten)]
+        scene: SceneArgs,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Act with the scripted expert (default: random actions).
+        #[arg(long)]
+        expert: bool,
+        /// Output file: .png (the first frame) or .gif (the whole episode).
+        #[arg(short, long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 640)]
+        width: u32,
+        #[arg(long, default_value_t = 480)]
+        height: u32,
+    },
+    /// Record an episode for Foxglove's 3-D panel (MCAP, foxglove.SceneUpdate + FrameTransforms).
+    Record {
+        #[command(flatten)]
+        scene: SceneArgs,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Act with the scripted expert (default: random actions).
+        #[arg(long)]
+        expert: bool,
+        #[arg(short, long)]
+        out: PathBuf,
+    },
+    /// Measure speed.
+    Bench {
+        #[command(subcommand)]
+        what: BenchWhat,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchWhat {
+    /// Env steps per second with random actions, on one thread and on N threads.
+    Sim {
+        #[command(flatten)]
+        scene: SceneArgs,
+        /// Seconds per measurement.
+        #[arg(long, default_value_t = 3.0)]
+        seconds: f64,
+        /// Measurements per setting; the median is reported.
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+        /// Threads for the vectorised measurement (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+    /// Success rate of the scripted expert of every scene (success at the last step).
+    Experts {
+        /// Episodes per scene (seeds 0..N).
+        #[arg(long, default_value_t = 200)]
+        episodes: u64,
+    },
+}
+
+#[derive(Args, Clone)]
+struct SceneArgs {
+    /// Scene name (see `mamic scenes`).
+    scene: String,
+    /// Pick-and-place goals in the air: half (Fetch's default) or always (the paper's 'uniform').
+    #[arg(long, default_value = "half")]
+    air_goals: String,
+}
+
+impl SceneArgs {
+    fn config(&self) -> Result<SceneConfig> {
+        Ok(SceneConfig::from_name(&self.scene)?.with_air_goals(AirGoals::from_name(&self.air_goals)?))
+    }
+}
+
+/// Parses `args` (the first is the program name) and runs the command.
+pub fn run_args<I, T>(args: I) -> Result<()>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    run(Cli::try_parse_from(args)?)
+}
+
+/// Runs a parsed command.
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Scenes => {
+            for kind in SceneKind::ALL {
+                println!("{:16} observation {:2}, goal 3, action 4", kind.name(), FetchEnv::observation_size_for(kind));
+            }
+            Ok(())
+        }
+        Command::Demo { scene, episodes, seed, out } => demo(&scene.config()?, episodes, seed, &out),
+        Command::Render { scene, seed, expert, out, width, height } => {
+            let options = RenderOptions { width, height, ..RenderOptions::default() };
+            render(&scene.config()?, seed, expert, &out, &options)
+        }
+        Command::Record { scene, seed, expert, out } => record(&scene.config()?, seed, expert, &out),
+        Command::Bench { what: BenchWhat::Sim { scene, seconds, repeats, threads } } => {
+            let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+            bench::sim(&scene.config()?, seconds, repeats, threads)
+        }
+        Command::Bench { what: BenchWhat::Experts { episodes } } => bench::experts(episodes),
+    }
+}
+
+fn progress(len: u64, what: &str) -> ProgressBar {
+    let bar = ProgressBar::new(len);
+    bar.set_style(
+        ProgressStyle::with_template(&format!("{what} {{bar:40}} {{pos}}/{{len}} {{msg}} [{{elapsed_precise}}, {{per_sec}}]"))
+            .expect("valid progress template"),
+    );
+    bar
+}
+
+fn demo(config: &SceneConfig, episodes: u64, seed: u64, out: &Path) -> Result<()> {
+    if episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let mut env = FetchEnv::new(config.clone());
+    let mut expert = expert_for(config.kind);
+    let bar = progress(episodes, "demo");
+    let mut demos = Vec::with_capacity(episodes as usize);
+    let mut successes = 0;
+    for i in 0..episodes {
+        let t = run_episode(&mut env, expert.as_mut(), seed + i)?;
+        successes += t.succeeded() as u64;
+        demos.push(t);
+        bar.inc(1);
+        bar.set_message(format!("success {:.3}", successes as f64 / (i + 1) as f64));
+    }
+    bar.finish();
+    mamic_sim::demo_io::write_demos(out, &demos).with_context(|| format!("writing demonstrations to {}", out.display()))?;
+    println!(
+        "{}: {} episodes, expert success rate {:.3} ({successes}/{episodes}), written to {}",
+        config.label(),
+        episodes,
+        successes as f64 / episodes as f64,
+        out.display()
+    );
+    Ok(())
+}
+
+/// Runs one episode and returns a snapshot after reset and after every step.
+fn episode_frames(config: &SceneConfig, seed: u64, use_expert: bool) -> Result<(Vec<SceneSnapshot>, bool)> {
+    let mut env = FetchEnv::new(config.clone());
+    let mut expert = expert_for(config.kind);
+    expert.reset();
+    let mut rng = Rng::new(seed ^ 0xA5A5_5A5A);
+    let mut obs = env.reset(Some(seed));
+    let mut frames = vec![env.snapshot()];
+    loop {
+        let action = if use_expert { expert.act(&obs) } else { std::array::from_fn(|_| rng.uniform(-1.0, 1.0)) };
+        let step = env.step(&action)?;
+        frames.push(env.snapshot());
+        if step.truncated {
+            return Ok((frames, step.info.is_success));
+        }
+        obs = step.obs;
+    }
+}
+
+fn render(config: &SceneConfig, seed: u64, use_expert: bool, out: &Path, options: &RenderOptions) -> Result<()> {
+    let ext = out.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    match ext.as_str() {
+        "png" => {
+            let mut env = FetchEnv::new(config.clone());
+            env.reset(Some(seed));
+            write_png(out, &env.snapshot(), options)?;
+        }
+        "gif" => {
+            let (frames, success) = episode_frames(config, seed, use_expert)?;
+            write_gif(out, &frames, options, 40)?;
+            println!("episode success at the last step: {success}");
+        }
+        _ => bail!("{}: output must end in .png or .gif", out.display()),
+    }
+    println!("wrote {}", out.display());
+    Ok(())
+}
+
+fn record(config: &SceneConfig, seed: u64, use_expert: bool, out: &Path) -> Result<()> {
+    let (frames, success) = episode_frames(config, seed, use_expert)?;
+    let (label, seed_text) = (config.label(), seed.to_string());
+    let meta = [("scene", label.as_str()), ("seed", seed_text.as_str())];
+    let mut recorder = mamic_sim::record::EpisodeRecorder::create_with_metadata(out, &meta)?;
+    for frame in &frames {
+        recorder.write_frame(frame)?;
+    }
+    recorder.finish()?;
+    println!("wrote {} ({} frames, success at the last step: {success})", out.display(), frames.len());
+    Ok(())
+}
+
+/// Steps `env` with random actions for about `seconds`, resetting at truncation; returns steps/s.
+pub fn random_steps_per_second(env: &mut FetchEnv, seconds: f64, seed: u64) -> Result<f64> {
+    let mut rng = Rng::new(seed);
+    env.reset(Some(seed));
+    let start = Instant::now();
+    let mut steps = 0u64;
+    while start.elapsed().as_secs_f64() < seconds {
+        for _ in 0..50 {
+            let a: [f64; 4] = std::array::from_fn(|_| rng.uniform(-1.0, 1.0));
+            if env.step(&a)?.truncated {
+                env.reset(None);
+            }
+            steps += 1;
+        }
+    }
+    Ok(steps as f64 / start.elapsed().as_secs_f64())
+}
+
+/// Steps a vectorised env with random actions; returns total env steps/s.
+pub fn vec_steps_per_second(envs: &mut VecEnv, seconds: f64, seed: u64) -> Result<f64> {
+    let mut rng = Rng::new(seed);
+    envs.reset(Some(seed));
+    let start = Instant::now();
+    let mut steps = 0u64;
+    while start.elapsed().as_secs_f64() < seconds {
+        for _ in 0..50 {
+            let actions: Vec<[f64; 4]> = (0..envs.len()).map(|_| std::array::from_fn(|_| rng.uniform(-1.0, 1.0))).collect();
+            let results = envs.step(&actions)?;
+            for (i, r) in results.iter().enumerate() {
+                if r.truncated {
+                    envs.reset_one(i, None);
+                }
+            }
+            steps += envs.len() as u64;
+        }
+    }
+    Ok(steps as f64 / start.elapsed().as_secs_f64())
+}
