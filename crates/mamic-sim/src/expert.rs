@@ -90,6 +90,8 @@ const PUSH_REACH_RADIUS: f64 = 0.77;
 /// moves: within the friction cone (friction 1, 45 degrees) with a margin, friction
 /// drags the block along.
 const MAX_DRAG_ANGLE: f64 = 0.6;
+/// Feed-forward action along the drag direction (about 0.4 m/s).
+const DRAG_SPEED: f64 = 0.5;
 
 /// How far behind the object's centre the grip point must stand, pushing along `dir`,
 /// for the fingertips to clear the block (both are boxes, so it depends on the angle
@@ -158,16 +160,24 @@ impl Expert for PushExpert {
         let rel = [grip[0] - obj[0], grip[1] - obj[1]];
         let along = rel[0] * dir[0] + rel[1] * dir[1];
         let lateral = (rel[0] * dir[1] - rel[1] * dir[0]).abs();
-        let in_line = lateral < 0.012 && along < -0.02 && along > -standoff - 0.03 && grip[2] < obj[2] + 0.02;
+        let dragging = motion != dir;
+        // Dragging moves the grip off the push line until the block follows, so allow more.
+        let max_lateral = if dragging { 0.025 } else { 0.012 };
+        let in_line = lateral < max_lateral && along < -0.02 && along > -standoff - 0.03 && grip[2] < obj[2] + 0.02;
+        if in_line && dragging {
+            // Press the fingertips on the face (push along the line until the grip is
+            // `press` behind the centre, deeper than touching) while moving along the
+            // drag direction; sideways, friction is to carry the block with the grip.
+            let press = standoff - PUSH_CLEARANCE - 0.01;
+            let push = ((-along - press) * GAIN).clamp(-1.0, 1.0);
+            let x = motion[0] * DRAG_SPEED + dir[0] * push;
+            let y = motion[1] * DRAG_SPEED + dir[1] * push;
+            return [x.clamp(-1.0, 1.0), y.clamp(-1.0, 1.0), ((low - grip[2]) * GAIN).clamp(-1.0, 1.0), -1.0];
+        }
         if in_line {
-            // Push: aim past the object's centre, towards the point that puts it on the
-            // goal (or, while the direction is reach-limited, just ahead along it).
-            let push_to = if dir == goal_dir {
-                let s = standoff - 0.01;
-                [goal[0] - dir[0] * s, goal[1] - dir[1] * s, low]
-            } else {
-                [grip[0] + motion[0] * 0.05, grip[1] + motion[1] * 0.05, low]
-            };
+            // Push: aim past the object's centre, towards the point that puts it on the goal.
+            let s = standoff - 0.01;
+            let push_to = [goal[0] - dir[0] * s, goal[1] - dir[1] * s, low];
             let lat_fix = [obj[0] - dir[0] * (-along), obj[1] - dir[1] * (-along)];
             let mut a = toward(grip, push_to, -1.0);
             a[0] = (a[0] + (lat_fix[0] - grip[0]) * GAIN).clamp(-1.0, 1.0);
@@ -180,7 +190,8 @@ impl Expert for PushExpert {
             return toward(grip, [grip[0], grip[1], high], -1.0);
         }
         if xy_dist(grip, behind) > 0.008 {
-            return toward(grip, [behind[0], behind[1], high.max(grip[2].min(high + 0.2))], -1.0);
+            // Travel at the safe height above the block: higher, the arm reaches less far.
+            return toward(grip, [behind[0], behind[1], high], -1.0);
         }
         toward(grip, behind, -1.0)
     }
