@@ -6,7 +6,7 @@
 //! How a frame is made, in order:
 //!
 //! 1. Every shape is tessellated into world-space triangles (a box is 12; cylinders, spheres and
-//!    capsules are surfaces of revolution with [`SEGMENTS`] segments around their axis). Every
+//!    capsules are surfaces of revolution with `SEGMENTS` segments around their axis). Every
 //!    primitive is convex, so a triangle's outward normal is the one pointing away from the
 //!    shape's centre; that makes winding order irrelevant and lets back faces be culled.
 //! 2. Opaque triangles are rasterized with a z-buffer and flat Lambert + ambient shading.
@@ -181,7 +181,7 @@ pub fn render_rgb(snapshot: &SceneSnapshot, options: &RenderOptions) -> RgbImage
     if let Some(shadows) = ShadowMap::build(&tris) {
         apply_shadows(&mut canvas, &view, &shadows);
     }
-    draw_outlines(&mut canvas);
+    draw_outlines(&mut canvas, &view);
     draw_translucent(&mut canvas, &view, &tris);
 
     let mut image = canvas.to_rgb();
@@ -575,6 +575,11 @@ trait Projection {
     fn screen_polygon(&self, v: &[V3; 3]) -> Polygon;
     /// Unit vector towards the light.
     fn light(&self) -> V3;
+    /// Whether surfaces at nearness `far` and `near` are far enough apart in depth that an
+    /// outline between them is a silhouette rather than where two shapes meet.
+    fn is_depth_step(&self, far: f32, near: f32) -> bool;
+    /// `nearness` moved `metres` towards the viewer.
+    fn nudge_nearer(&self, nearness: f32, metres: f32) -> f32;
 }
 
 /// The main, perspective view.
@@ -680,6 +685,18 @@ impl Projection for PerspectiveView {
     fn light(&self) -> V3 {
         self.light
     }
+
+    fn is_depth_step(&self, far: f32, near: f32) -> bool {
+        // Nearness is 1 / depth; the sky's 0 is infinitely far. A step must exceed 1.5 cm, or
+        // 0.6 % of the depth where a pixel covers more than that of a sloping surface.
+        let (far, near) = (1.0 / far, 1.0 / near);
+        far - near > (0.006 * near).max(0.015)
+    }
+
+    fn nudge_nearer(&self, nearness: f32, metres: f32) -> f32 {
+        let depth = 1.0 / nearness;
+        1.0 / (depth - metres).max(0.5 * depth)
+    }
 }
 
 struct ViewPolygon {
@@ -774,6 +791,14 @@ impl Projection for TopView {
 
     fn light(&self) -> V3 {
         self.light
+    }
+
+    fn is_depth_step(&self, far: f32, near: f32) -> bool {
+        near - far > 0.004 // heights; a receptor ring stands about 1 cm proud of the table
+    }
+
+    fn nudge_nearer(&self, nearness: f32, metres: f32) -> f32 {
+        nearness + metres
     }
 }
 
@@ -891,7 +916,16 @@ fn draw_opaque(canvas: &mut Canvas, view: &impl Projection, tris: &[Tri]) {
         };
         let color = shade(tri.color, normal, view.light());
         let faces_up = normal.z > 0.5;
-        for screen_tri in view.screen_polygon(&tri.v).triangles() {
+        let mut polygon = view.screen_polygon(&tri.v);
+        if tri.id % 2 == 1 {
+            // Where two shapes share a surface (the coinciding spherical caps of consecutive
+            // arm links), their differently tessellated facets would interleave into speckle.
+            // Every other shape is drawn a hair (2 mm) nearer, so one of them wins throughout.
+            for corner in &mut polygon.corners[..polygon.len] {
+                corner[2] = view.nudge_nearer(corner[2], 0.002);
+            }
+        }
+        for screen_tri in polygon.triangles() {
             rasterize(width, height, screen_tri, |i, nearness| {
                 if nearness > canvas.depth[i] {
                     canvas.depth[i] = nearness;
@@ -934,11 +968,7 @@ fn draw_translucent(canvas: &mut Canvas, view: &impl Projection, tris: &[Tri]) {
     }
     // A rim on each translucent shape, drawn on its inside so the glass stays see-through.
     let rim = outline_pixels(width, height, &glass_id, |i, j| {
-        if glass_id[i] != 0 {
-            i
-        } else {
-            j
-        }
+        Some(if glass_id[i] != 0 { i } else { j })
     });
     for i in rim {
         if glass_id[i] != 0 {
@@ -947,16 +977,15 @@ fn draw_translucent(canvas: &mut Canvas, view: &impl Projection, tris: &[Tri]) {
     }
 }
 
-/// Darkens the farther pixel wherever two neighbouring pixels show different shapes: a thin
-/// outline just outside each shape's silhouette and along the seams between shapes.
-fn draw_outlines(canvas: &mut Canvas) {
+/// Darkens the farther pixel wherever two neighbouring pixels show different shapes at clearly
+/// different depths: a thin outline just outside each shape's silhouette. Where two shapes
+/// merely intersect (overlapping arm links, a cube resting on the table) depth is continuous
+/// and no line is drawn, so faceted intersections do not turn into dotted seams.
+fn draw_outlines(canvas: &mut Canvas, view: &impl Projection) {
     let depth = &canvas.depth;
     let marked = outline_pixels(canvas.width, canvas.height, &canvas.id, |i, j| {
-        if depth[i] < depth[j] {
-            i
-        } else {
-            j
-        }
+        let (far, near) = if depth[i] < depth[j] { (i, j) } else { (j, i) };
+        view.is_depth_step(depth[far], depth[near]).then_some(far)
     });
     for i in marked {
         canvas.color[i] = scale_rgb(canvas.color[i], 0.45);
@@ -964,22 +993,28 @@ fn draw_outlines(canvas: &mut Canvas) {
 }
 
 /// The pixels to darken for an outline: for each pair of horizontally or vertically adjacent
-/// pixels with different `ids`, the one `pick(i, j)` chooses (each listed once).
+/// pixels with different `ids`, the one `pick(i, j)` chooses, if any (each listed once).
 fn outline_pixels(
     width: usize,
     height: usize,
     ids: &[u32],
-    pick: impl Fn(usize, usize) -> usize,
+    pick: impl Fn(usize, usize) -> Option<usize>,
 ) -> Vec<usize> {
     let mut marked = vec![false; width * height];
     for y in 0..height {
         for x in 0..width {
             let i = y * width + x;
-            if x + 1 < width && ids[i] != ids[i + 1] {
-                marked[pick(i, i + 1)] = true;
-            }
-            if y + 1 < height && ids[i] != ids[i + width] {
-                marked[pick(i, i + width)] = true;
+            for j in [i + 1, i + width] {
+                let neighbour = if j == i + 1 {
+                    x + 1 < width
+                } else {
+                    y + 1 < height
+                };
+                if neighbour && ids[i] != ids[j] {
+                    if let Some(k) = pick(i, j) {
+                        marked[k] = true;
+                    }
+                }
             }
         }
     }
@@ -1261,7 +1296,7 @@ fn draw_inset(image: &mut RgbImage, tris: &[Tri], camera: &Camera) {
         }
     }
     draw_opaque(&mut canvas, &view, tris);
-    draw_outlines(&mut canvas);
+    draw_outlines(&mut canvas, &view);
     draw_translucent(&mut canvas, &view, tris);
     let inset = canvas.to_rgb();
 
@@ -1344,10 +1379,23 @@ fn draw_axis_arrows(
 /// Legend entries: the label and the name fragments of the shapes it stands for.
 const LEGEND: [(&str, &[&str]); 4] = [
     ("OBJECT", &["object"]),
-    ("TARGET", &["target"]),
+    ("TARGET", &["target", "goal"]),
     ("RECEPTOR", &["receptor"]),
     ("GRIPPER", &["gripper", "finger"]),
 ];
+
+/// The shape a legend entry stands for: preferably one whose name starts with a fragment
+/// ("gripper/palm/0"), else one whose name contains it. Arm links can be named after the
+/// gripper too (Fetch's "gripper_link"), but "arm/gripper_link/0" is painted like the arm.
+fn legend_shape<'a>(snapshot: &'a SceneSnapshot, fragments: &[&str]) -> Option<&'a ShapeInstance> {
+    let find = |matches: &dyn Fn(&str, &str) -> bool| {
+        snapshot.shapes.iter().find(|s| {
+            let name = s.name.to_ascii_lowercase();
+            fragments.iter().any(|f| matches(&name, f))
+        })
+    };
+    find(&|name, f| name.starts_with(f)).or_else(|| find(&|name, f| name.contains(f)))
+}
 
 /// A panel in the top-left corner: a colour swatch and a name for each of the object, target,
 /// receptor and gripper present in the scene, then the snapshot's time.
@@ -1355,11 +1403,7 @@ fn draw_legend(image: &mut RgbImage, snapshot: &SceneSnapshot) {
     let scale = text_scale(image);
     let mut lines: Vec<(Option<[f32; 4]>, String)> = Vec::new();
     for (label, fragments) in LEGEND {
-        let found = snapshot.shapes.iter().find(|s| {
-            let name = s.name.to_ascii_lowercase();
-            fragments.iter().any(|f| name.contains(f))
-        });
-        if let Some(shape) = found {
+        if let Some(shape) = legend_shape(snapshot, fragments) {
             lines.push((Some(shape.color), label.to_string()));
         }
     }
@@ -1940,6 +1984,25 @@ mod tests {
     }
 
     #[test]
+    fn legend_prefers_shapes_named_after_the_entry_over_arm_links_that_mention_it() {
+        let link = cube("arm/gripper_link/0", [0.0; 3], 0.1, BLUE);
+        let palm = cube("gripper/palm/0", [0.0; 3], 0.1, RED);
+        let finger = cube("r_finger", [0.0; 3], 0.1, RED);
+        let snapshot = scene(vec![link.clone(), palm]);
+        let fragments = LEGEND[3].1;
+        assert_eq!(
+            legend_shape(&snapshot, fragments).unwrap().name,
+            "gripper/palm/0"
+        );
+        let snapshot = scene(vec![link, finger]);
+        assert_eq!(
+            legend_shape(&snapshot, fragments).unwrap().name,
+            "arm/gripper_link/0"
+        );
+        assert!(legend_shape(&scene(vec![]), fragments).is_none());
+    }
+
+    #[test]
     fn odd_sizes_and_bad_numbers_do_not_panic() {
         let mut snapshot = sample_scene();
         snapshot
@@ -2165,6 +2228,7 @@ mod tests {
                 [0.1, 0.75, 0.15, 1.0],
             ),
         ];
+        // The last link ends on top of the palm (centre z 0.5, 2 cm half height).
         let joints: Vec<[f32; 3]> = (0..=7)
             .map(|k| {
                 let t = k as f32 / 7.0;
@@ -2172,7 +2236,7 @@ mod tests {
                 [
                     0.7 + 0.6 * t,
                     0.75 + 0.06 * (std::f32::consts::TAU * t).sin(),
-                    0.8 - 0.3 * t + lift,
+                    0.8 - 0.25 * t + lift,
                 ]
             })
             .collect();
@@ -2226,19 +2290,36 @@ mod tests {
     fn render_check_picture() {
         let options = RenderOptions::default();
         let snapshot = sample_scene();
-        let runs = 20;
-        let start = std::time::Instant::now();
-        for _ in 0..runs {
-            std::hint::black_box(render_rgb(&snapshot, &options));
+        // The same scene padded to 40 shapes with small capsules and spheres about the robot,
+        // the size of a full Fetch model.
+        let mut busy = snapshot.clone();
+        for k in 0..(40 - snapshot.shapes.len()) {
+            let (x, y) = (0.35 + 0.02 * k as f32, 0.6 + 0.01 * k as f32);
+            let kind = if k % 2 == 0 {
+                ShapeKind::Capsule {
+                    radius: 0.03,
+                    half_height: 0.05,
+                }
+            } else {
+                ShapeKind::Sphere { radius: 0.04 }
+            };
+            busy.shapes.push(shape(
+                &format!("extra/{k}"),
+                kind,
+                [x, y, 1.0],
+                [0.6, 0.6, 0.6, 1.0],
+            ));
         }
-        let per_frame = start.elapsed() / runs;
-        println!(
-            "{} shapes, {}x{}: {:?} per frame",
-            snapshot.shapes.len(),
-            options.width,
-            options.height,
-            per_frame
-        );
+        for scene in [&snapshot, &busy] {
+            let runs = 20;
+            let start = std::time::Instant::now();
+            for _ in 0..runs {
+                std::hint::black_box(render_rgb(scene, &options));
+            }
+            let per_frame = start.elapsed() / runs;
+            let (n, w, h) = (scene.shapes.len(), options.width, options.height);
+            println!("{n} shapes, {w}x{h}: {per_frame:?} per frame");
+        }
         write_png(Path::new("/tmp/render_check.png"), &snapshot, &options).unwrap();
         let mut slide = snapshot.clone();
         for s in &mut slide.shapes {
