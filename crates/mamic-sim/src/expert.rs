@@ -197,12 +197,114 @@ impl Expert for PushExpert {
     }
 }
 
-/// Strikes the puck so that it coasts to the goal: gets a run-up behind it, then moves
-/// at the speed whose coasting distance equals the remaining distance.
+/// Slides the puck to the goal: gets behind it on the line to the goal, pushes it in
+/// contact (fingers grip the puck's side by friction, so it goes where the grip goes)
+/// while steering the grip back onto the line, and brakes once the puck moves fast
+/// enough to coast the rest of the way. If the puck comes to rest short and within
+/// reach, it starts over.
 #[derive(Default)]
 struct SlideExpert {
-    striking: bool,
-    released: bool,
+    phase: SlidePhase,
+    /// How far (rad) the grip's motion is turned from the line to the goal: the puck
+    /// slips along the fingertips' flat face, so it moves closer to the face's normal
+    /// than the grip does; this offset is learnt during the push from its velocity.
+    steer: f64,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+enum SlidePhase {
+    #[default]
+    Approach,
+    Push,
+    Released,
+}
+
+/// Puck radius.
+const PUCK_RADIUS: f64 = 0.025;
+/// Gap between fingertips and puck at the start of the push.
+const SLIDE_GAP: f64 = 0.003;
+/// The arm's reach at table height in the slide scenes (base at x = 0.337): a circle
+/// about the shoulder, less a margin. The push must end before it.
+const SLIDE_REACH_CENTER: [f64; 2] = [0.3696, 0.7441];
+const SLIDE_REACH_RADIUS: f64 = 0.77;
+/// Gain of the steering offset per step, per radian of missed direction, and its limit.
+const STEER_GAIN: f64 = 1.0;
+const MAX_STEER: f64 = 0.6;
+/// Gain from the grip's error off its contact point to action, and how far into the
+/// puck the contact point is pressed.
+const CONTACT_GAIN: f64 = 20.0;
+const SLIDE_PRESS: f64 = 0.003;
+/// Largest increase of the grip's speed over the puck's per step (m/s).
+const SLIDE_SPEED_STEP: f64 = 0.25;
+/// Angle-ish (direction component) below which the contact slides from the corner
+/// towards the middle of the fingertips' face.
+const CORNER_BLEND: f64 = 0.15;
+
+/// Puck velocity (m/s, xy) from the observation: (v_obj - v_grip) dt + v_grip dt.
+fn puck_velocity(o: &[f64]) -> [f64; 2] {
+    [(o[14] + o[20]) / crate::world::ENV_DT, (o[15] + o[21]) / crate::world::ENV_DT]
+}
+
+/// The speed at which the puck coasts `dist` before friction stops it.
+fn coasting_speed(dist: f64) -> f64 {
+    (2.0 * PUCK_DECELERATION * dist.max(0.0)).sqrt()
+}
+
+/// Where the grip point must be, relative to the puck's centre, for the fingertips to
+/// touch it so that it is pushed along `dir`: the contact normal must point along
+/// `dir`, and on the fingertips' box only a corner has oblique normals, so the corner
+/// facing `dir` touches the puck (blended into the face's middle near an axis).
+fn puck_contact_offset(dir: [f64; 2]) -> [f64; 2] {
+    let corner = |d: f64, half: f64| half * (d / CORNER_BLEND).clamp(-1.0, 1.0);
+    [-PUCK_RADIUS * dir[0] - corner(dir[0], FINGERTIP_HALF[0]), -PUCK_RADIUS * dir[1] - corner(dir[1], FINGERTIP_HALF[1])]
+}
+
+impl SlideExpert {
+    fn approach(&mut self, grip: V3, puck: V3, dir: [f64; 2], low: f64, high: f64) -> [f64; 4] {
+        let c = puck_contact_offset(dir);
+        let start = [puck[0] + c[0] - dir[0] * SLIDE_GAP, puck[1] + c[1] - dir[1] * SLIDE_GAP, low];
+        let off = xy_dist(grip, start);
+        if off < 0.006 && grip[2] < puck[2] + 0.005 {
+            self.phase = SlidePhase::Push;
+        }
+        if xy_dist(grip, puck) < 0.08 && grip[2] < high - 0.02 && off > 0.01 {
+            // Low beside the puck: rise before moving, so as not to knock it.
+            return toward(grip, [grip[0], grip[1], high], -1.0);
+        }
+        if off > 0.006 {
+            return toward(grip, [start[0], start[1], high], -1.0);
+        }
+        toward(grip, start, -1.0)
+    }
+
+    fn push(&mut self, o: &[f64], grip: V3, puck: V3, dir: [f64; 2], dist: f64, low: f64) -> [f64; 4] {
+        let v = puck_velocity(o);
+        let v_along = v[0] * dir[0] + v[1] * dir[1];
+        let needed = coasting_speed(dist - 0.01);
+        let from_center = (grip[0] - SLIDE_REACH_CENTER[0]).hypot(grip[1] - SLIDE_REACH_CENTER[1]);
+        if v_along >= needed || from_center > SLIDE_REACH_RADIUS {
+            self.phase = SlidePhase::Released;
+            return [0.0, 0.0, 0.0, -1.0];
+        }
+        if v[0].hypot(v[1]) > 0.1 {
+            // Turn the grip's motion by the angle the puck's motion misses the goal line by.
+            let miss = (dir[1] * v[0] - dir[0] * v[1]).atan2(dir[0] * v[0] + dir[1] * v[1]);
+            self.steer = (self.steer + STEER_GAIN * miss).clamp(-MAX_STEER, MAX_STEER);
+        }
+        // Move at the needed speed, and hold the contact point (pressed in a little).
+        let c = puck_contact_offset(dir);
+        let contact = [puck[0] + c[0] + dir[0] * SLIDE_PRESS, puck[1] + c[1] + dir[1] * SLIDE_PRESS];
+        // Speed up gradually: a jolt makes the puck bounce off ahead, faster than the grip.
+        let speed = needed.min(v_along.max(0.0) + SLIDE_SPEED_STEP);
+        let mut a = velocity_action(grip, rotate(dir, self.steer), speed, low);
+        // Only sideways: along the line, the speed alone sets how hard the puck is pushed.
+        let err = [contact[0] - grip[0], contact[1] - grip[1]];
+        let side = [-dir[1], dir[0]];
+        let lateral = err[0] * side[0] + err[1] * side[1];
+        a[0] = (a[0] + side[0] * lateral * CONTACT_GAIN).clamp(-1.0, 1.0);
+        a[1] = (a[1] + side[1] * lateral * CONTACT_GAIN).clamp(-1.0, 1.0);
+        a
+    }
 }
 
 impl Expert for SlideExpert {
@@ -219,38 +321,21 @@ impl Expert for SlideExpert {
         let dir = if dist > 1e-6 { [to_goal[0] / dist, to_goal[1] / dist] } else { [1.0, 0.0] };
         let low = puck[2] - 0.005;
         let high = puck[2] + 0.07;
-        if self.released {
-            return [0.0, 0.0, ((high - grip[2]) * GAIN).clamp(-1.0, 1.0), -1.0];
-        }
-        let rel = [grip[0] - puck[0], grip[1] - puck[1]];
-        let along = rel[0] * dir[0] + rel[1] * dir[1];
-        let lateral = (rel[0] * dir[1] - rel[1] * dir[0]).abs();
-        if self.striking {
-            // Relative speed of puck and grip along the line (obs 14..16 is (v_obj - v_grip) dt).
-            let separating = (o[14] * dir[0] + o[15] * dir[1]) / crate::world::ENV_DT;
-            if along < -0.07 && separating > 0.05 {
-                self.released = true;
-                return [0.0, 0.0, 0.0, -1.0];
+        match self.phase {
+            SlidePhase::Approach => {
+                self.steer = 0.0;
+                self.approach(grip, puck, dir, low, high)
             }
-            let speed = (2.0 * PUCK_DECELERATION * (dist - 0.01).max(0.0)).sqrt();
-            let mut a = velocity_action(grip, dir, speed, low);
-            let lat_fix = [puck[0] - dir[0] * (-along) - grip[0], puck[1] - dir[1] * (-along) - grip[1]];
-            a[0] = (a[0] + lat_fix[0] * GAIN).clamp(-1.0, 1.0);
-            a[1] = (a[1] + lat_fix[1] * GAIN).clamp(-1.0, 1.0);
-            return a;
+            SlidePhase::Push => self.push(o, grip, puck, dir, dist, low),
+            SlidePhase::Released => {
+                let v = puck_velocity(o);
+                let at_rest = v[0].hypot(v[1]) < 0.02;
+                if at_rest && dist > 0.03 {
+                    self.phase = SlidePhase::Approach;
+                }
+                [0.0, 0.0, ((high - grip[2]) * GAIN).clamp(-1.0, 1.0), -1.0]
+            }
         }
-        let run_up = [puck[0] - dir[0] * 0.12, puck[1] - dir[1] * 0.12, low];
-        if xy_dist(grip, run_up) < 0.01 && grip[2] < puck[2] + 0.01 && lateral < 0.01 {
-            self.striking = true;
-            return velocity_action(grip, dir, 0.0, low);
-        }
-        if xy_dist(grip, puck) < 0.07 && grip[2] < high - 0.02 && xy_dist(grip, run_up) > 0.01 {
-            return toward(grip, [grip[0], grip[1], high], -1.0);
-        }
-        if xy_dist(grip, run_up) > 0.01 {
-            return toward(grip, [run_up[0], run_up[1], high], -1.0);
-        }
-        toward(grip, run_up, -1.0)
     }
 }
 
