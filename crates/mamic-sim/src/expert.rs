@@ -370,7 +370,10 @@ impl Expert for PickExpert {
         let o = &obs.observation;
         let grip = v3(o);
         let obj = v3(&o[3..]);
-        let held = xy_dist(grip, obj) < 0.02 && (grip[2] - obj[2]).abs() < 0.02;
+        // Held: between the fingers, which rest on its faces (a lost block lets them
+        // close to 0). It may slip down a little in the grasp and still be carried.
+        let fingers_on_block = o[9] + o[10] > 0.02;
+        let held = fingers_on_block && xy_dist(grip, obj) < 0.025 && (grip[2] - obj[2]).abs() < 0.04;
         match self.phase {
             PickPhase::Approach => {
                 let above = [obj[0], obj[1], obj[2] + 0.05];
