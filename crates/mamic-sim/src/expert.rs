@@ -361,6 +361,8 @@ enum PickPhase {
 
 /// Env steps the fingers get to close before lifting.
 const CLOSE_STEPS: usize = 4;
+/// Largest upward action while carrying.
+const CARRY_LIFT: f64 = 0.6;
 
 impl Expert for PickExpert {
     fn reset(&mut self) {
@@ -421,7 +423,10 @@ impl Expert for PickExpert {
                     target
                 };
                 let offset = sub(grip, obj);
-                toward(grip, [waypoint[0] + offset[0], waypoint[1] + offset[1], waypoint[2] + offset[2]], -1.0)
+                let mut a = toward(grip, [waypoint[0] + offset[0], waypoint[1] + offset[1], waypoint[2] + offset[2]], -1.0);
+                // Lift gently: at full speed the block slips down out of the grasp.
+                a[2] = a[2].min(CARRY_LIFT);
+                a
             }
         }
     }
