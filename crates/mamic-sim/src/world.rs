@@ -157,6 +157,15 @@ fn collider_for(shape: &LinkShape) -> ColliderBuilder {
     builder.position(pose(&shape.origin))
 }
 
+/// A finger's collider (index 0 right, 1 left): its friction and contact groups,
+/// whether it rides on the palm (blocked gripper) or on its own body.
+fn finger_collider(shape: &LinkShape, index: usize) -> ColliderBuilder {
+    collider_for(shape)
+        .friction(FINGER_FRICTION)
+        .friction_combine_rule(CoefficientCombineRule::Max)
+        .collision_groups(groups::finger(index))
+}
+
 impl World {
     /// Builds the world with every body at `state`.
     pub fn build(arm: Arc<ArmModel>, params: Arc<SceneParams>, state: &WorldState) -> Self {
@@ -246,14 +255,7 @@ impl World {
             for (i, finger) in arm.fingers.iter().enumerate() {
                 for shape in &finger.shapes {
                     let placed = LinkShape { origin: finger.origin * shape.origin, kind: shape.kind };
-                    physics.insert_collider(
-                        collider_for(&placed)
-                            .density(0.0)
-                            .friction(FINGER_FRICTION)
-                            .friction_combine_rule(CoefficientCombineRule::Max)
-                            .collision_groups(groups::finger(i)),
-                        Some(gripper),
-                    );
+                    physics.insert_collider(finger_collider(&placed, i).density(0.0), Some(gripper));
                 }
             }
             None
@@ -272,14 +274,7 @@ impl World {
                 );
                 let volume = finger.shapes.len() as f32;
                 for shape in &finger.shapes {
-                    physics.insert_collider(
-                        collider_for(shape)
-                            .mass(finger.mass as f32 / volume)
-                            .friction(FINGER_FRICTION)
-                            .friction_combine_rule(CoefficientCombineRule::Max)
-                            .collision_groups(groups::finger(i)),
-                        Some(body),
-                    );
+                    physics.insert_collider(finger_collider(shape, i).mass(finger.mass as f32 / volume), Some(body));
                 }
                 let joint = PrismaticJointBuilder::new(v3(finger.axis))
                     .local_anchor1(v3(finger.origin.translation.vector))
