@@ -2,3 +2,4 @@
 //!
 //! This facade re-exports the workspace crates so that a user can depend on one crate.
 pub use mamic_sim as sim;
+pub use mamic_core as core;

@@ -54,3 +54,61 @@ pub fn experts(episodes: u64) -> Result<()> {
     }
     Ok(())
 }
+
+#[derive(clap::Args)]
+pub struct LearnerArgs {
+    /// Scene whose observation size the networks get, and that the training run uses.
+    #[arg(default_value = "push")]
+    scene: String,
+    /// Seconds per update and matrix-multiply measurement.
+    #[arg(long, default_value_t = 5.0)]
+    seconds: f64,
+    /// Cycles of the end-to-end training measurement (2 episodes per worker and
+    /// 40 updates per worker each: the baselines' 40 updates per 100 env steps).
+    #[arg(long, default_value_t = 25)]
+    cycles: usize,
+    /// Rollout workers of the training measurement.
+    #[arg(long, default_value_t = 1)]
+    workers: usize,
+    /// libtorch threads.
+    #[arg(long, default_value_t = 1)]
+    torch_threads: usize,
+}
+
+/// `mamic bench learner`.
+pub fn learner(args: LearnerArgs) -> Result<()> {
+    let mut config = mamic_core::TrainConfig::for_scene(&args.scene);
+    config.validate("command line")?;
+    config.run.torch_threads = args.torch_threads;
+    config.run.workers = args.workers;
+    let obs_size = FetchEnv::observation_size_for(config.scene_config().kind);
+    let u = mamic_core::bench::measure_updates(&config, obs_size, args.seconds);
+    println!(
+        "updates (batch {}, {} torch thread(s), {}): {:.1} updates/s = {:.1} GFLOP/s of matmul work ({:.0} MFLOP per update)",
+        u.batch,
+        u.threads,
+        args.scene,
+        u.updates_per_second,
+        u.update_gflops,
+        u.flops_per_update / 1e6
+    );
+    println!(
+        "plain matmul of the same shapes: {:.1} GFLOP/s  -> updates reach {:.0} % of it",
+        u.matmul_gflops,
+        100.0 * u.update_gflops / u.matmul_gflops
+    );
+    config.schedule.updates_per_cycle = 40 * args.workers;
+    let envs = VecEnv::new(&config.scene_config(), args.workers, args.workers);
+    let t = mamic_core::bench::measure_training(config, envs, args.cycles)?;
+    println!(
+        "training {} ({} worker(s), 40 updates per 100 env steps): {:.1} env steps/s, {:.1} updates/s ({} steps, {} updates in {:.1} s)",
+        args.scene,
+        t.workers,
+        t.env_steps_per_second(),
+        t.updates_per_second(),
+        t.env_steps,
+        t.updates,
+        t.seconds
+    );
+    Ok(())
+}

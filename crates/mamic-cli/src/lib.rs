@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 mod bench;
+mod train;
 
 #[derive(Parser)]
 #[command(name = "mamic", version, about = "Goal-conditioned robot learning with curricula (MaMiC) on a Rapier Fetch-like arm")]
@@ -67,6 +68,10 @@ enum Command {
         #[arg(short, long)]
         out: PathBuf,
     },
+    /// Train a policy (DDPG + HER by default) and write a run directory.
+    Train(train::TrainArgs),
+    /// Evaluate a trained policy on deterministic episodes.
+    Eval(train::EvalArgs),
     /// Measure speed.
     Bench {
         #[command(subcommand)]
@@ -90,6 +95,8 @@ enum BenchWhat {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// Learner throughput: updates/s against the matrix-multiply limit, and training env steps/s.
+    Learner(bench::LearnerArgs),
     /// Success rate of the scripted expert of every scene (success at the last step).
     Experts {
         /// Episodes per scene (seeds 0..N).
@@ -142,6 +149,9 @@ pub fn run(cli: Cli) -> Result<()> {
             bench::sim(&scene.config()?, seconds, repeats, threads)
         }
         Command::Bench { what: BenchWhat::Experts { episodes } } => bench::experts(episodes),
+        Command::Bench { what: BenchWhat::Learner(args) } => bench::learner(args),
+        Command::Train(args) => train::train(args),
+        Command::Eval(args) => train::eval(args),
     }
 }
 
@@ -223,13 +233,18 @@ fn render(config: &SceneConfig, seed: u64, use_expert: bool, out: &Path, options
 fn record(config: &SceneConfig, seed: u64, use_expert: bool, out: &Path) -> Result<()> {
     let (frames, success) = episode_frames(config, seed, use_expert)?;
     let (label, seed_text) = (config.label(), seed.to_string());
-    let meta = [("scene", label.as_str()), ("seed", seed_text.as_str())];
-    let mut recorder = mamic_sim::record::EpisodeRecorder::create_with_metadata(out, &meta)?;
-    for frame in &frames {
+    write_frames_mcap(out, &frames, &[("scene", label.as_str()), ("seed", seed_text.as_str())])?;
+    println!("wrote {} ({} frames, success at the last step: {success})", out.display(), frames.len());
+    Ok(())
+}
+
+/// Writes snapshots as a Foxglove MCAP recording, with metadata.
+pub(crate) fn write_frames_mcap(out: &Path, frames: &[SceneSnapshot], meta: &[(&str, &str)]) -> Result<()> {
+    let mut recorder = mamic_sim::record::EpisodeRecorder::create_with_metadata(out, meta)?;
+    for frame in frames {
         recorder.write_frame(frame)?;
     }
     recorder.finish()?;
-    println!("wrote {} ({} frames, success at the last step: {success})", out.display(), frames.len());
     Ok(())
 }
 

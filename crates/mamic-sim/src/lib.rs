@@ -1,5 +1,6 @@
 //! mamic-sim: the world mamic learns in.
 pub mod arm_model;
+pub mod atomic;
 pub mod demo_io;
 pub mod env;
 pub mod expert;

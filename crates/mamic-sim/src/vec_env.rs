@@ -3,22 +3,42 @@
 //! Each environment is seeded from one seed (`derive_seed(seed, i)`), so a vectorised
 //! run is reproducible whatever the thread count: each env's trajectory depends only
 //! on its own seed and actions.
-use crate::env::{FetchEnv, GoalEnv, GoalObs, Step};
+use crate::env::{FetchEnv, GoalEnv, GoalObs, RewardInfo, Step};
 use crate::error::Result;
 use crate::rng::derive_seed;
 use crate::scene::SceneConfig;
 
-pub struct VecEnv {
-    envs: Vec<FetchEnv>,
+/// Any goal env can be vectorised; the Fetch-like env is the default.
+pub struct VecEnv<E: GoalEnv = FetchEnv> {
+    envs: Vec<E>,
     threads: usize,
 }
 
-impl VecEnv {
+impl VecEnv<FetchEnv> {
     /// `n` copies of a scene, stepped on `threads` threads (at least 1).
     pub fn new(config: &SceneConfig, n: usize, threads: usize) -> Self {
         let arm = std::sync::Arc::new(crate::arm_model::ArmModel::fetch());
         let envs = (0..n).map(|_| FetchEnv::with_arm(config.clone(), arm.clone())).collect();
         VecEnv { envs, threads: threads.max(1) }
+    }
+}
+
+impl<E: GoalEnv> VecEnv<E> {
+    /// Vectorises given environments (at least one), stepped on `threads` threads.
+    pub fn from_envs(envs: Vec<E>, threads: usize) -> Result<Self> {
+        if envs.is_empty() {
+            return Err(crate::error::SimError::Invalid("a vectorised env needs at least one environment".into()));
+        }
+        Ok(VecEnv { envs, threads: threads.max(1) })
+    }
+
+    pub fn observation_size(&self) -> usize {
+        self.envs[0].observation_size()
+    }
+
+    /// The scene's batched reward (every env runs the same scene).
+    pub fn compute_reward(&self, achieved: &[f64], desired: &[f64], info: &RewardInfo) -> Result<Vec<f64>> {
+        self.envs[0].compute_reward(achieved, desired, info)
     }
 
     pub fn len(&self) -> usize {
@@ -27,10 +47,10 @@ impl VecEnv {
     pub fn is_empty(&self) -> bool {
         self.envs.is_empty()
     }
-    pub fn envs(&self) -> &[FetchEnv] {
+    pub fn envs(&self) -> &[E] {
         &self.envs
     }
-    pub fn envs_mut(&mut self) -> &mut [FetchEnv] {
+    pub fn envs_mut(&mut self) -> &mut [E] {
         &mut self.envs
     }
 

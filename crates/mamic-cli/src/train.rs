@@ -1,0 +1,238 @@
+//! `mamic train` and `mamic eval`: front ends over mamic-core's run loop.
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use mamic_core::run::{self, RunDir, RunEvent};
+use mamic_core::trainer::Trainer;
+use mamic_core::{Algo, TrainConfig};
+use mamic_sim::rng::derive_seed;
+use mamic_sim::snapshot::SceneSnapshot;
+use mamic_sim::{FetchEnv, GoalEnv};
+use std::path::{Path, PathBuf};
+
+#[derive(Args)]
+pub struct TrainArgs {
+    /// Scene name (see `mamic scenes`); not needed with --resume.
+    scene: Option<String>,
+    /// her (DDPG + HER) or ddpg (plain DDPG, no relabelling).
+    #[arg(long)]
+    algo: Option<String>,
+    #[arg(long)]
+    epochs: Option<usize>,
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Rollout workers (default: one per core).
+    #[arg(long)]
+    workers: Option<usize>,
+    /// cpu, cuda or cuda:N.
+    #[arg(long)]
+    device: Option<String>,
+    /// A TOML file with any part of the config tree (see a run's config.toml).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Override one config field, e.g. --set ddpg.batch_size=512 (repeatable; applied last).
+    #[arg(long = "set", value_name = "SECTION.FIELD=VALUE")]
+    set: Vec<String>,
+    /// Run directory (default: runs/<scene>-<algo>-seed<S>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue the run in this directory from its latest checkpoint.
+    #[arg(long, conflicts_with_all = ["scene", "algo", "seed", "workers", "config", "set", "out", "device"])]
+    resume: Option<PathBuf>,
+}
+
+fn resolve_config(args: &TrainArgs) -> Result<TrainConfig> {
+    let Some(scene) = &args.scene else { bail!("train: name a scene (see `mamic scenes`), or give --resume DIR") };
+    let mut config = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).with_context(|| format!("reading config {}", path.display()))?;
+            TrainConfig::from_toml(&text, &path.display().to_string())?
+        }
+        None => TrainConfig::default(),
+    };
+    config.scene.name = scene.clone();
+    if let Some(algo) = &args.algo {
+        config.algo = match algo.as_str() {
+            "her" => Algo::Her,
+            "ddpg" => Algo::Ddpg,
+            other => bail!("--algo {other:?}: expected her or ddpg"),
+        };
+    }
+    if let Some(e) = args.epochs {
+        config.schedule.epochs = e;
+    }
+    if let Some(s) = args.seed {
+        config.run.seed = s;
+    }
+    if let Some(w) = args.workers {
+        config.run.workers = w;
+    }
+    if let Some(d) = &args.device {
+        config.run.device = d.clone();
+    }
+    for assignment in &args.set {
+        config.set(assignment)?;
+    }
+    config.validate("command line")?;
+    // Resolve "one per core" now, so that the written config reproduces the run anywhere.
+    config.run.workers = config.worker_count();
+    Ok(config)
+}
+
+fn progress_bar(epochs: usize, done: usize) -> ProgressBar {
+    let bar = ProgressBar::new(epochs as u64);
+    bar.set_style(ProgressStyle::with_template("epoch {pos}/{len} {bar:30} {msg} [{elapsed_precise}]").expect("valid template"));
+    bar.set_position(done as u64);
+    bar
+}
+
+pub fn train(args: TrainArgs) -> Result<()> {
+    let (mut trainer, dir) = match &args.resume {
+        Some(dir) => {
+            let (config, ck, path) = run::open_for_resume(dir)?;
+            let trainer = Trainer::from_checkpoint(&ck, &path, run::scene_envs(&config))?;
+            println!("resuming {} at epoch {} of {}", dir.display(), trainer.progress().epochs_done, config.schedule.epochs);
+            (trainer, RunDir { path: dir.clone() })
+        }
+        None => {
+            let config = resolve_config(&args)?;
+            let algo = match config.algo {
+                Algo::Her => "her",
+                Algo::Ddpg => "ddpg",
+            };
+            let out = args.out.clone().unwrap_or_else(|| PathBuf::from(format!("runs/{}-{algo}-seed{}", config.scene.name, config.run.seed)));
+            if out.join(run::CONFIG_FILE).exists() {
+                bail!("{} already holds a run: continue it with --resume {0}, or choose another --out", out.display());
+            }
+            let dir = RunDir::create(&out)?;
+            dir.write_config(&config)?;
+            let envs = run::scene_envs(&config);
+            let trainer = Trainer::new(config, envs)?;
+            (trainer, dir)
+        }
+    };
+    let config = trainer.config().clone();
+    println!(
+        "training {} on {} with {} workers, seed {}, {} epochs x {} cycles; run directory {}",
+        trainer.algo_name(),
+        config.scene_config().label(),
+        config.worker_count(),
+        config.run.seed,
+        config.schedule.epochs,
+        config.schedule.cycles_per_epoch,
+        dir.path.display()
+    );
+    let bar = progress_bar(config.schedule.epochs, trainer.progress().epochs_done);
+    let mut last_success = trainer.progress().metrics.last().map(|r| r.test_success);
+    let result = run::train(&mut trainer, &dir, &mut |event| match event {
+        RunEvent::Cycle(c) => {
+            let speed = if c.seconds_in_epoch > 0.0 { (c.cycle * config.schedule.episodes_per_worker * config.worker_count() * 50) as f64 / c.seconds_in_epoch } else { 0.0 };
+            let success = last_success.map_or("-".to_string(), |s| format!("{s:.3}"));
+            bar.set_message(format!("cycle {}/{} test success {success} {speed:.0} env steps/s", c.cycle, c.cycles));
+        }
+        RunEvent::Epoch(row) => {
+            last_success = Some(row.test_success);
+            bar.set_position(row.epoch as u64);
+            // Printed (not bar.println) so that logs without a terminal keep the epoch lines.
+            bar.suspend(|| {
+                println!(
+                    "epoch {:3}  test success {:.3}  train success {:.3}  Q {:7.3}  critic loss {:.4}  {:.1}s",
+                    row.epoch, row.test_success, row.train_success, row.mean_q, row.critic_loss, row.epoch_seconds
+                )
+            });
+        }
+    });
+    bar.finish_and_clear();
+    result?;
+    let p = trainer.progress();
+    println!(
+        "done: {} epochs, {} env steps, {} updates, best test success {:.3}, {:.0} s; files in {}",
+        p.epochs_done,
+        p.env_steps,
+        p.updates,
+        p.best_test_success.unwrap_or(f64::NAN),
+        p.wall_seconds,
+        dir.path.display()
+    );
+    Ok(())
+}
+
+#[derive(Args)]
+pub struct EvalArgs {
+    /// A run directory (its best checkpoint) or a checkpoint file.
+    target: PathBuf,
+    #[arg(long, default_value_t = 100)]
+    episodes: u64,
+    /// Seed of the evaluation episodes (episode i uses a seed derived from it and i).
+    #[arg(long, default_value_t = 12345)]
+    seed: u64,
+    /// Record the first episode for Foxglove (.mcap).
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Render the first episode (.gif).
+    #[arg(long)]
+    render: Option<PathBuf>,
+}
+
+pub fn eval(args: EvalArgs) -> Result<()> {
+    if args.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    if let Some(p) = &args.render {
+        if p.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()) != Some("gif".into()) {
+            bail!("--render {}: the file must end in .gif", p.display());
+        }
+    }
+    let path = run::checkpoint_path(&args.target)?;
+    let (config, ck) = Trainer::<FetchEnv>::config_of(&path)?;
+    let one_env = mamic_sim::vec_env::VecEnv::new(&config.scene_config(), 1, 1);
+    let trainer = Trainer::from_checkpoint(&ck, &path, one_env)?;
+    let agent = trainer.agent();
+    let mut env = FetchEnv::new(config.scene_config());
+    let mut successes = 0u64;
+    let mut frames: Vec<SceneSnapshot> = Vec::new();
+    let want_frames = args.record.is_some() || args.render.is_some();
+    for i in 0..args.episodes {
+        let mut obs = env.reset(Some(derive_seed(args.seed, i)));
+        if i == 0 && want_frames {
+            frames.push(env.snapshot());
+        }
+        loop {
+            let a = agent.act(&obs.observation, &obs.desired_goal);
+            let action: Vec<f64> = a.iter().map(|&x| x as f64).collect();
+            let step = env.step(&action)?;
+            if i == 0 && want_frames {
+                frames.push(env.snapshot());
+            }
+            if step.truncated {
+                successes += step.info.is_success as u64;
+                break;
+            }
+            obs = step.obs;
+        }
+    }
+    println!(
+        "{} ({}), epoch {}: success rate {:.3} over {} deterministic episodes (seed {})",
+        path.display(),
+        config.scene_config().label(),
+        trainer.progress().epochs_done,
+        successes as f64 / args.episodes as f64,
+        args.episodes,
+        args.seed
+    );
+    if let Some(out) = &args.record {
+        write_recording(out, &frames, &config)?;
+    }
+    if let Some(out) = &args.render {
+        mamic_sim::render::write_gif(out, &frames, &mamic_sim::render::RenderOptions::default(), 40)?;
+        println!("wrote {}", out.display());
+    }
+    Ok(())
+}
+
+fn write_recording(out: &Path, frames: &[SceneSnapshot], config: &TrainConfig) -> Result<()> {
+    let label = config.scene_config().label();
+    crate::write_frames_mcap(out, frames, &[("scene", label.as_str()), ("source", "mamic eval")])?;
+    println!("wrote {} ({} frames)", out.display(), frames.len());
+    Ok(())
+}

@@ -1,0 +1,129 @@
+//! `mamic train` / `mamic eval` through the real binary: the run directory, kill -9 and
+//! resume, and bad input.
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+fn mamic(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_mamic")).args(args).output().unwrap()
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("mamic-train-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A tiny reach budget: epochs of 3 cycles, 2 test episodes.
+fn tiny_reach(out: &Path, epochs: &str) -> Vec<String> {
+    let out = out.to_str().unwrap().to_string();
+    [
+        "train", "reach", "--epochs", epochs, "--workers", "1", "--seed", "3", "--set", "schedule.cycles_per_epoch=3", "--set", "schedule.test_episodes_per_worker=2", "--out", &out,
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect()
+}
+
+fn ok(out: &Output) -> String {
+    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "{text}");
+    text
+}
+
+/// The metrics without the wall-clock columns.
+fn metrics_without_wall_clock(dir: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    text.lines().map(|l| l.split(',').take(8).collect::<Vec<_>>().join(",")).collect()
+}
+
+fn failure(out: &Output) -> String {
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(!err.contains("panicked"), "{err}");
+    err
+}
+
+#[test]
+fn train_writes_every_file_and_eval_reads_them() {
+    let dir = scratch("files");
+    let run = dir.join("run");
+    let args = tiny_reach(&run, "2");
+    let text = ok(&mamic(&args.iter().map(String::as_str).collect::<Vec<_>>()));
+    assert!(text.contains("epoch   2"), "epoch lines are printed: {text}");
+    for file in ["config.toml", "metrics.csv", "learning_curve.svg", "checkpoint_latest.mamic", "checkpoint_best.mamic"] {
+        assert!(run.join(file).is_file(), "{file} missing");
+    }
+    let rows = metrics_without_wall_clock(&run);
+    assert_eq!(rows.len(), 3, "header and two epochs: {rows:?}");
+    assert!(rows[0].starts_with("epoch,env_steps,updates,test_success"));
+    assert!(rows[2].starts_with("2,600,240,"), "2 epochs x 3 cycles x 2 episodes x 50 steps, 40 updates per cycle: {}", rows[2]);
+    let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
+    let parsed = mamic_core::TrainConfig::from_toml(&config, "config.toml").unwrap();
+    assert_eq!((parsed.scene.name.as_str(), parsed.run.seed, parsed.run.workers, parsed.schedule.epochs), ("reach", 3, 1, 2));
+    assert!(std::fs::read_to_string(run.join("learning_curve.svg")).unwrap().starts_with("<svg"));
+
+    let (mcap, gif) = (dir.join("eval.mcap"), dir.join("eval.gif"));
+    let text = ok(&mamic(&["eval", run.to_str().unwrap(), "--episodes", "3", "--record", mcap.to_str().unwrap(), "--render", gif.to_str().unwrap()]));
+    assert!(text.contains("success rate") && text.contains("over 3 deterministic episodes"), "{text}");
+    assert!(std::fs::metadata(&mcap).unwrap().len() > 1000 && std::fs::metadata(&gif).unwrap().len() > 1000);
+    // A run directory is never overwritten by a new run.
+    let err = failure(&mamic(&args.iter().map(String::as_str).collect::<Vec<_>>()));
+    assert!(err.contains("already holds a run") && err.contains("--resume"), "{err}");
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn a_run_killed_with_sigkill_resumes_to_the_same_metrics() {
+    let dir = scratch("resume");
+    let (straight, killed) = (dir.join("straight"), dir.join("killed"));
+    let a = tiny_reach(&straight, "4");
+    ok(&mamic(&a.iter().map(String::as_str).collect::<Vec<_>>()));
+
+    let b = tiny_reach(&killed, "4");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_mamic")).args(&b).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let start = Instant::now();
+    while !killed.join("metrics.csv").exists() || metrics_without_wall_clock(&killed).len() < 2 {
+        assert!(start.elapsed() < Duration::from_secs(300), "the first epoch never finished");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap(); // SIGKILL
+    let status = child.wait().unwrap();
+    assert!(!status.success(), "the run was killed before it finished");
+    let partial = metrics_without_wall_clock(&killed).len() - 1;
+    assert!(partial < 4, "killed after {partial} epochs");
+
+    let text = ok(&mamic(&["train", "--resume", killed.to_str().unwrap()]));
+    assert!(text.contains("resuming"), "{text}");
+    assert_eq!(metrics_without_wall_clock(&killed), metrics_without_wall_clock(&straight), "resumed after {partial} epochs");
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn bad_training_input_is_a_clear_error() {
+    let dir = scratch("bad");
+    let config = dir.join("bad.toml");
+    std::fs::write(&config, "[ddpg]\nbatch_sise = 128\n").unwrap();
+    let out_dir = dir.join("never");
+    let err = failure(&mamic(&["train", "reach", "--config", config.to_str().unwrap(), "--out", out_dir.to_str().unwrap()]));
+    assert!(err.contains("bad.toml") && err.contains("batch_sise"), "{err}");
+    assert!(!out_dir.exists(), "nothing is written for a bad config");
+    std::fs::write(&config, "[schedule]\nepochs = \"many\"\n").unwrap();
+    let err = failure(&mamic(&["train", "reach", "--config", config.to_str().unwrap(), "--out", out_dir.to_str().unwrap()]));
+    assert!(err.contains("epochs"), "{err}");
+    let err = failure(&mamic(&["train", "reach", "--set", "ddpg.gamma=2", "--out", out_dir.to_str().unwrap()]));
+    assert!(err.contains("ddpg.gamma"), "{err}");
+
+    let err = failure(&mamic(&["eval", dir.join("nothing.mamic").to_str().unwrap()]));
+    assert!(err.contains("nothing.mamic") && err.contains("no such file"), "{err}");
+    let corrupt = dir.join("corrupt.mamic");
+    std::fs::write(&corrupt, b"MAMICKP1 and then garbage that is long enough").unwrap();
+    let err = failure(&mamic(&["eval", corrupt.to_str().unwrap()]));
+    assert!(err.contains("corrupt.mamic") && err.contains("corrupt"), "{err}");
+    let empty = dir.join("empty-run");
+    std::fs::create_dir_all(&empty).unwrap();
+    let err = failure(&mamic(&["train", "--resume", empty.to_str().unwrap()]));
+    assert!(err.contains("checkpoint_latest.mamic") && err.contains("nothing to resume"), "{err}");
+    std::fs::remove_dir_all(dir).ok();
+}

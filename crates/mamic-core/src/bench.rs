@@ -1,0 +1,156 @@
+//! Learner throughput: updates/s and the floating-point rate they reach, next to the rate
+//! of the very same matrix multiplies done alone (the limit for this machine and thread
+//! count), and end-to-end env steps/s of training at a given update ratio.
+use crate::config::TrainConfig;
+use crate::ddpg::{Ddpg, ACTION_SIZE};
+use crate::replay::{TransitionBatch, TransitionIndex, GoalSource, GOAL_SIZE};
+use crate::trainer::Trainer;
+use mamic_sim::rng::Rng;
+use mamic_sim::vec_env::VecEnv;
+use mamic_sim::GoalEnv;
+use std::time::Instant;
+use tch::{Device, Kind, Tensor};
+
+/// One GEMM of an update: [m, k] x [k, n].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Gemm {
+    pub m: i64,
+    pub k: i64,
+    pub n: i64,
+}
+
+impl Gemm {
+    pub fn flops(&self) -> f64 {
+        2.0 * (self.m * self.k * self.n) as f64
+    }
+}
+
+/// The matrix multiplies of one DDPG update (batch B), in the order the update runs them:
+/// forward y = x W^T is [B, in] x [in, out]; the input gradient [B, out] x [out, in]; the
+/// weight gradient [out, B] x [B, in]. Inputs that need no gradient get no input GEMM.
+pub fn update_gemms(actor: &[(i64, i64)], critic: &[(i64, i64)], batch: i64) -> Vec<Gemm> {
+    let fwd = |layers: &[(i64, i64)]| layers.iter().map(|&(i, o)| Gemm { m: batch, k: i, n: o }).collect::<Vec<_>>();
+    let input_grads = |layers: &[(i64, i64)], first: bool| {
+        layers.iter().enumerate().filter(|(l, _)| first || *l > 0).map(|(_, &(i, o))| Gemm { m: batch, k: o, n: i }).collect::<Vec<_>>()
+    };
+    let weight_grads = |layers: &[(i64, i64)]| layers.iter().map(|&(i, o)| Gemm { m: o, k: batch, n: i }).collect::<Vec<_>>();
+    [
+        fwd(actor),                // target actor on o'
+        fwd(critic),               // target critic
+        fwd(critic),               // critic on (o, g, u)
+        input_grads(critic, false),
+        weight_grads(critic),
+        fwd(actor),                // actor on (o, g)
+        fwd(critic),               // frozen critic on (o, g, pi)
+        input_grads(critic, true), // down to the action input
+        input_grads(actor, false),
+        weight_grads(actor),
+    ]
+    .concat()
+}
+
+#[derive(Clone, Debug)]
+pub struct UpdateFigures {
+    pub batch: usize,
+    pub threads: i32,
+    pub updates_per_second: f64,
+    pub update_gflops: f64,
+    pub matmul_gflops: f64,
+    pub flops_per_update: f64,
+}
+
+/// A synthetic batch of the right shapes (the update's cost does not depend on values).
+fn random_batch(obs_size: usize, batch: usize, rng: &mut Rng) -> TransitionBatch {
+    let mut v = |n: usize| (0..n).map(|_| rng.uniform(-1.0, 1.0)).collect::<Vec<f64>>();
+    TransitionBatch {
+        obs: v(batch * obs_size),
+        next_obs: v(batch * obs_size),
+        goals: v(batch * GOAL_SIZE),
+        actions: v(batch * ACTION_SIZE).into_iter().map(|x| x as f32).collect(),
+        rewards: v(batch).into_iter().map(|x| if x > 0.0 { -1.0 } else { 0.0 }).collect(),
+        indices: vec![TransitionIndex { episode: 0, t: 0 }; batch],
+        sources: vec![GoalSource::Behaviour; batch],
+    }
+}
+
+/// Times DDPG updates on a fixed batch, then the same GEMMs alone, each for about `seconds`.
+pub fn measure_updates(config: &TrainConfig, obs_size: usize, seconds: f64) -> UpdateFigures {
+    tch::set_num_threads(config.run.torch_threads.max(1) as i32);
+    let mut rng = Rng::new(7);
+    let mut agent = Ddpg::new(&config.ddpg, &config.normalizer, obs_size, &mut rng, Device::Cpu);
+    let batch = random_batch(obs_size, config.ddpg.batch_size, &mut rng);
+    agent.update_normalizers(&batch);
+    for _ in 0..5 {
+        agent.update(&batch);
+    }
+    let start = Instant::now();
+    let mut updates = 0u64;
+    while start.elapsed().as_secs_f64() < seconds {
+        agent.update(&batch);
+        updates += 1;
+    }
+    let updates_per_second = updates as f64 / start.elapsed().as_secs_f64();
+    let gemms = update_gemms(agent.actor.layer_sizes(), agent.critic.layer_sizes(), config.ddpg.batch_size as i64);
+    let flops_per_update: f64 = gemms.iter().map(Gemm::flops).sum();
+    UpdateFigures {
+        batch: config.ddpg.batch_size,
+        threads: tch::get_num_threads(),
+        updates_per_second,
+        update_gflops: updates_per_second * flops_per_update / 1e9,
+        matmul_gflops: matmul_rate(&gemms, seconds) / 1e9,
+        flops_per_update,
+    }
+}
+
+/// FLOP/s of running the given GEMMs back to back with plain `matmul` on fresh-free inputs.
+pub fn matmul_rate(gemms: &[Gemm], seconds: f64) -> f64 {
+    let operands: Vec<(Tensor, Tensor)> = gemms
+        .iter()
+        .map(|g| (Tensor::randn([g.m, g.k], (Kind::Float, Device::Cpu)), Tensor::randn([g.k, g.n], (Kind::Float, Device::Cpu))))
+        .collect();
+    let flops_per_round: f64 = gemms.iter().map(Gemm::flops).sum();
+    tch::no_grad(|| {
+        for (a, b) in &operands {
+            let _ = a.matmul(b);
+        }
+        let start = Instant::now();
+        let mut rounds = 0u64;
+        while start.elapsed().as_secs_f64() < seconds {
+            for (a, b) in &operands {
+                let _ = a.matmul(b);
+            }
+            rounds += 1;
+        }
+        rounds as f64 * flops_per_round / start.elapsed().as_secs_f64()
+    })
+}
+
+#[derive(Clone, Debug)]
+pub struct TrainingFigures {
+    pub workers: usize,
+    pub env_steps: u64,
+    pub updates: u64,
+    pub seconds: f64,
+}
+
+impl TrainingFigures {
+    pub fn env_steps_per_second(&self) -> f64 {
+        self.env_steps as f64 / self.seconds
+    }
+    pub fn updates_per_second(&self) -> f64 {
+        self.updates as f64 / self.seconds
+    }
+}
+
+/// Trains `cycles` cycles (no test episodes) and times them: everything the training loop
+/// does (rollouts with exploration, storing, normaliser updates, HER sampling, updates).
+pub fn measure_training<E: GoalEnv>(mut config: TrainConfig, envs: VecEnv<E>, cycles: usize) -> crate::Result<TrainingFigures> {
+    config.schedule.cycles_per_epoch = cycles;
+    config.schedule.test_episodes_per_worker = 0;
+    config.schedule.epochs = 1;
+    let workers = envs.len();
+    let mut trainer = Trainer::new(config, envs)?;
+    let start = Instant::now();
+    let row = trainer.train_epoch(&mut |_| {})?;
+    Ok(TrainingFigures { workers, env_steps: row.env_steps, updates: row.updates, seconds: start.elapsed().as_secs_f64() })
+}

@@ -1,0 +1,345 @@
+//! Episode replay for off-policy goal-conditioned learners (baselines' `replay_buffer.py`):
+//! whole episodes are stored, goals are relabelled when a batch is sampled (see
+//! `relabel.rs`) and rewards are recomputed by the scene's own batched `compute_reward`.
+//!
+//! An episode of T steps holds T+1 observations and achieved goals (index T is the state
+//! after the last step), T actions, one behaviour goal, and, for scenes whose reward needs
+//! it (receptor), T+1 activation flags (flag t+1 is the one after step t).
+use crate::checkpoint::{Array, Checkpoint};
+use crate::relabel::GoalRelabeler;
+use std::path::Path;
+use mamic_sim::rng::Rng;
+use serde::{Deserialize, Serialize};
+
+pub const GOAL_SIZE: usize = 3;
+
+/// One finished episode, as a rollout produces it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Episode {
+    pub obs: Vec<f32>,
+    pub achieved: Vec<f64>,
+    pub goal: [f64; GOAL_SIZE],
+    pub actions: Vec<f32>,
+    pub activated: Option<Vec<bool>>,
+    /// `is_success` at the last step.
+    pub success: bool,
+}
+
+/// Read access to stored episodes, shared by the buffer and a batch of fresh episodes.
+pub trait EpisodeStore {
+    fn episode_count(&self) -> usize;
+    /// Steps per episode (T).
+    fn horizon(&self) -> usize;
+    fn obs_size(&self) -> usize;
+    /// Observation t in 0..=T of episode e.
+    fn obs(&self, e: usize, t: usize) -> &[f32];
+    fn achieved(&self, e: usize, t: usize) -> [f64; GOAL_SIZE];
+    fn goal(&self, e: usize) -> [f64; GOAL_SIZE];
+    fn action(&self, e: usize, t: usize) -> &[f32];
+    /// The activation flag after step t-1 (t in 0..=T), where the scene has one.
+    fn activated(&self, e: usize, t: usize) -> Option<bool>;
+}
+
+/// Which stored transition a batch row came from, and where its goal came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TransitionIndex {
+    pub episode: usize,
+    pub t: usize,
+}
+
+/// Where a training goal came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GoalSource {
+    /// The episode's behaviour goal.
+    Behaviour,
+    /// The achieved goal at this index of the same episode.
+    Achieved(usize),
+    /// A goal from outside the episode (e.g. a curriculum's).
+    External,
+}
+
+/// A sampled, relabelled batch, ready for the learner (row-major, f64 before normalising).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TransitionBatch {
+    pub obs: Vec<f64>,
+    pub next_obs: Vec<f64>,
+    pub goals: Vec<f64>,
+    pub actions: Vec<f32>,
+    pub rewards: Vec<f64>,
+    pub indices: Vec<TransitionIndex>,
+    pub sources: Vec<GoalSource>,
+}
+
+impl TransitionBatch {
+    pub fn len(&self) -> usize {
+        self.indices.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.indices.is_empty()
+    }
+}
+
+/// The batched reward function of the scene (mamic-sim's `compute_reward`).
+pub type RewardFn<'a> = dyn Fn(&[f64], &[f64], Option<&[bool]>) -> mamic_sim::Result<Vec<f64>> + 'a;
+
+/// Samples `batch` transitions uniformly (episode, then t in 0..T), relabels their goals
+/// and recomputes rewards as compute_reward(achieved[t+1], goal, activated[t+1]).
+pub fn sample_transitions(
+    store: &dyn EpisodeStore,
+    batch: usize,
+    relabeler: &mut dyn GoalRelabeler,
+    reward: &RewardFn,
+    rng: &mut Rng,
+) -> mamic_sim::Result<TransitionBatch> {
+    let (n, horizon, obs_size) = (store.episode_count(), store.horizon(), store.obs_size());
+    assert!(n > 0, "cannot sample from an empty replay buffer");
+    let indices: Vec<TransitionIndex> = (0..batch).map(|_| TransitionIndex { episode: rng.below(n), t: rng.below(horizon) }).collect();
+    let relabelled = relabeler.relabel(store, &indices, rng);
+    let mut out = TransitionBatch {
+        obs: Vec::with_capacity(batch * obs_size),
+        next_obs: Vec::with_capacity(batch * obs_size),
+        goals: Vec::with_capacity(batch * GOAL_SIZE),
+        actions: Vec::with_capacity(batch * 4),
+        rewards: Vec::new(),
+        indices,
+        sources: Vec::with_capacity(batch),
+    };
+    let mut next_achieved = Vec::with_capacity(batch * GOAL_SIZE);
+    let mut flags = Vec::with_capacity(batch);
+    for (ix, (goal, source)) in out.indices.iter().zip(relabelled) {
+        let (e, t) = (ix.episode, ix.t);
+        out.obs.extend(store.obs(e, t).iter().map(|&x| x as f64));
+        out.next_obs.extend(store.obs(e, t + 1).iter().map(|&x| x as f64));
+        out.actions.extend_from_slice(store.action(e, t));
+        out.goals.extend_from_slice(&goal);
+        out.sources.push(source);
+        next_achieved.extend_from_slice(&store.achieved(e, t + 1));
+        if let Some(f) = store.activated(e, t + 1) {
+            flags.push(f);
+        }
+    }
+    let flags = (flags.len() == batch && batch > 0).then_some(flags.as_slice());
+    out.rewards = reward(&next_achieved, &out.goals, flags)?;
+    Ok(out)
+}
+
+/// Fresh episodes viewed as a store (the normaliser samples from them).
+pub struct EpisodeSlice<'a> {
+    episodes: &'a [Episode],
+    horizon: usize,
+    obs_size: usize,
+}
+
+impl<'a> EpisodeSlice<'a> {
+    pub fn new(episodes: &'a [Episode]) -> Self {
+        let first = &episodes[0];
+        let horizon = first.actions.len() / 4;
+        EpisodeSlice { episodes, horizon, obs_size: first.obs.len() / (horizon + 1) }
+    }
+}
+
+impl EpisodeStore for EpisodeSlice<'_> {
+    fn episode_count(&self) -> usize {
+        self.episodes.len()
+    }
+    fn horizon(&self) -> usize {
+        self.horizon
+    }
+    fn obs_size(&self) -> usize {
+        self.obs_size
+    }
+    fn obs(&self, e: usize, t: usize) -> &[f32] {
+        &self.episodes[e].obs[t * self.obs_size..(t + 1) * self.obs_size]
+    }
+    fn achieved(&self, e: usize, t: usize) -> [f64; GOAL_SIZE] {
+        let a = &self.episodes[e].achieved[t * GOAL_SIZE..];
+        [a[0], a[1], a[2]]
+    }
+    fn goal(&self, e: usize) -> [f64; GOAL_SIZE] {
+        self.episodes[e].goal
+    }
+    fn action(&self, e: usize, t: usize) -> &[f32] {
+        &self.episodes[e].actions[t * 4..(t + 1) * 4]
+    }
+    fn activated(&self, e: usize, t: usize) -> Option<bool> {
+        self.episodes[e].activated.as_ref().map(|f| f[t])
+    }
+}
+
+/// The replay buffer: fixed-size arrays of episodes; sequential until full, then random
+/// replacement of stored episodes (baselines, not FIFO).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReplayBuffer {
+    capacity: usize,
+    horizon: usize,
+    obs_size: usize,
+    has_flags: bool,
+    len: usize,
+    /// Episodes ever stored (including replaced ones).
+    stored_total: u64,
+    obs: Vec<f32>,
+    achieved: Vec<f64>,
+    goals: Vec<f64>,
+    actions: Vec<f32>,
+    flags: Vec<bool>,
+}
+
+impl ReplayBuffer {
+    /// Room for `transitions / horizon` episodes (at least one). Whether episodes carry
+    /// activation flags is learnt from the first one stored.
+    pub fn new(transitions: usize, horizon: usize, obs_size: usize) -> Self {
+        ReplayBuffer {
+            capacity: (transitions / horizon).max(1),
+            horizon,
+            obs_size,
+            has_flags: false,
+            len: 0,
+            stored_total: 0,
+            obs: Vec::new(),
+            achieved: Vec::new(),
+            goals: Vec::new(),
+            actions: Vec::new(),
+            flags: Vec::new(),
+        }
+    }
+
+    pub fn capacity_episodes(&self) -> usize {
+        self.capacity
+    }
+    pub fn len(&self) -> usize {
+        self.len
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+    pub fn transitions(&self) -> usize {
+        self.len * self.horizon
+    }
+    pub fn stored_total(&self) -> u64 {
+        self.stored_total
+    }
+
+    /// Stores episodes; once full, each replaces a uniformly chosen stored one.
+    pub fn store(&mut self, episodes: &[Episode], rng: &mut Rng) {
+        for ep in episodes {
+            assert_eq!(ep.actions.len(), self.horizon * 4, "episode length differs from the buffer's horizon");
+            assert_eq!(ep.obs.len(), (self.horizon + 1) * self.obs_size, "observation size differs from the buffer's");
+            if self.stored_total == 0 {
+                self.has_flags = ep.activated.is_some();
+            }
+            assert_eq!(ep.activated.is_some(), self.has_flags, "activation flags present in some episodes only");
+            let slot = if self.len < self.capacity {
+                self.len += 1;
+                self.push_slot();
+                self.len - 1
+            } else {
+                rng.below(self.capacity)
+            };
+            self.write_slot(slot, ep);
+            self.stored_total += 1;
+        }
+    }
+
+    fn push_slot(&mut self) {
+        let (h, o) = (self.horizon, self.obs_size);
+        self.obs.resize(self.obs.len() + (h + 1) * o, 0.0);
+        self.achieved.resize(self.achieved.len() + (h + 1) * GOAL_SIZE, 0.0);
+        self.goals.resize(self.goals.len() + GOAL_SIZE, 0.0);
+        self.actions.resize(self.actions.len() + h * 4, 0.0);
+        if self.has_flags {
+            self.flags.resize(self.flags.len() + h + 1, false);
+        }
+    }
+
+    fn write_slot(&mut self, slot: usize, ep: &Episode) {
+        let (h, o) = (self.horizon, self.obs_size);
+        self.obs[slot * (h + 1) * o..(slot + 1) * (h + 1) * o].copy_from_slice(&ep.obs);
+        self.achieved[slot * (h + 1) * GOAL_SIZE..(slot + 1) * (h + 1) * GOAL_SIZE].copy_from_slice(&ep.achieved);
+        self.goals[slot * GOAL_SIZE..(slot + 1) * GOAL_SIZE].copy_from_slice(&ep.goal);
+        self.actions[slot * h * 4..(slot + 1) * h * 4].copy_from_slice(&ep.actions);
+        if let Some(f) = &ep.activated {
+            self.flags[slot * (h + 1)..(slot + 1) * (h + 1)].copy_from_slice(f);
+        }
+    }
+}
+
+/// The buffer's sizes and counters (its arrays travel separately, in binary).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct BufferMeta {
+    capacity: usize,
+    horizon: usize,
+    obs_size: usize,
+    has_flags: bool,
+    len: usize,
+    stored_total: u64,
+}
+
+impl ReplayBuffer {
+    /// Adds the buffer's arrays to a checkpoint and returns its metadata.
+    pub fn save_into(&self, checkpoint: &mut Checkpoint) -> BufferMeta {
+        checkpoint.push("replay.obs", Array::F32(self.obs.clone()));
+        checkpoint.push("replay.achieved", Array::F64(self.achieved.clone()));
+        checkpoint.push("replay.goals", Array::F64(self.goals.clone()));
+        checkpoint.push("replay.actions", Array::F32(self.actions.clone()));
+        checkpoint.push("replay.flags", Array::Bool(self.flags.clone()));
+        BufferMeta { capacity: self.capacity, horizon: self.horizon, obs_size: self.obs_size, has_flags: self.has_flags, len: self.len, stored_total: self.stored_total }
+    }
+
+    /// Rebuilds a buffer saved by `save_into`, checking every array's length.
+    pub fn load_from(meta: BufferMeta, checkpoint: &Checkpoint, path: &Path) -> crate::error::Result<Self> {
+        let buffer = ReplayBuffer {
+            capacity: meta.capacity,
+            horizon: meta.horizon,
+            obs_size: meta.obs_size,
+            has_flags: meta.has_flags,
+            len: meta.len,
+            stored_total: meta.stored_total,
+            obs: checkpoint.f32(path, "replay.obs")?.to_vec(),
+            achieved: checkpoint.f64(path, "replay.achieved")?.to_vec(),
+            goals: checkpoint.f64(path, "replay.goals")?.to_vec(),
+            actions: checkpoint.f32(path, "replay.actions")?.to_vec(),
+            flags: checkpoint.bools(path, "replay.flags")?.to_vec(),
+        };
+        let (n, h, o) = (meta.len, meta.horizon, meta.obs_size);
+        let sizes_ok = buffer.obs.len() == n * (h + 1) * o
+            && buffer.achieved.len() == n * (h + 1) * GOAL_SIZE
+            && buffer.goals.len() == n * GOAL_SIZE
+            && buffer.actions.len() == n * h * 4
+            && buffer.flags.len() == if meta.has_flags { n * (h + 1) } else { 0 }
+            && n <= meta.capacity;
+        if !sizes_ok {
+            return Err(crate::error::CoreError::Checkpoint { path: path.into(), message: "replay arrays do not match the buffer's sizes".into() });
+        }
+        Ok(buffer)
+    }
+}
+
+impl EpisodeStore for ReplayBuffer {
+    fn episode_count(&self) -> usize {
+        self.len
+    }
+    fn horizon(&self) -> usize {
+        self.horizon
+    }
+    fn obs_size(&self) -> usize {
+        self.obs_size
+    }
+    fn obs(&self, e: usize, t: usize) -> &[f32] {
+        let start = (e * (self.horizon + 1) + t) * self.obs_size;
+        &self.obs[start..start + self.obs_size]
+    }
+    fn achieved(&self, e: usize, t: usize) -> [f64; GOAL_SIZE] {
+        let s = (e * (self.horizon + 1) + t) * GOAL_SIZE;
+        [self.achieved[s], self.achieved[s + 1], self.achieved[s + 2]]
+    }
+    fn goal(&self, e: usize) -> [f64; GOAL_SIZE] {
+        [self.goals[e * GOAL_SIZE], self.goals[e * GOAL_SIZE + 1], self.goals[e * GOAL_SIZE + 2]]
+    }
+    fn action(&self, e: usize, t: usize) -> &[f32] {
+        let s = (e * self.horizon + t) * 4;
+        &self.actions[s..s + 4]
+    }
+    fn activated(&self, e: usize, t: usize) -> Option<bool> {
+        self.has_flags.then(|| self.flags[e * (self.horizon + 1) + t])
+    }
+}

@@ -1,0 +1,138 @@
+//! Rollout workers: N environments stepped together, the actor acting on all of them in
+//! one batch. Each episode's reset seed is given by the caller, so a run is reproducible
+//! whatever the thread count.
+use crate::ddpg::{explore, Ddpg, ACTION_SIZE};
+use crate::goals::BehaviourGoals;
+use crate::replay::{Episode, GOAL_SIZE};
+use mamic_sim::rng::Rng;
+use mamic_sim::vec_env::VecEnv;
+use mamic_sim::{GoalEnv, RewardInfo};
+
+/// Exploration settings of a training rollout (none: deterministic test rollouts).
+#[derive(Clone, Copy, Debug)]
+pub struct Exploration {
+    pub noise_eps: f64,
+    pub random_eps: f64,
+}
+
+/// One batch of finished episodes.
+pub struct RolloutResult {
+    pub episodes: Vec<Episode>,
+    /// Mean Q(o, g, u) of the actions taken (test rollouts report it).
+    pub mean_q: f64,
+}
+
+pub struct RolloutWorkers<E: GoalEnv> {
+    envs: VecEnv<E>,
+    horizon: usize,
+}
+
+impl<E: GoalEnv> RolloutWorkers<E> {
+    pub fn new(envs: VecEnv<E>) -> Self {
+        let horizon = envs.envs()[0].max_episode_steps();
+        RolloutWorkers { envs, horizon }
+    }
+
+    pub fn len(&self) -> usize {
+        self.envs.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.envs.is_empty()
+    }
+    pub fn horizon(&self) -> usize {
+        self.horizon
+    }
+    pub fn observation_size(&self) -> usize {
+        self.envs.observation_size()
+    }
+    pub fn envs(&self) -> &VecEnv<E> {
+        &self.envs
+    }
+
+    /// The scene's batched reward with flags, as the replay buffer needs it.
+    pub fn compute_reward(&self, achieved: &[f64], desired: &[f64], flags: Option<&[bool]>) -> mamic_sim::Result<Vec<f64>> {
+        self.envs.compute_reward(achieved, desired, &RewardInfo { receptor_activated: flags })
+    }
+
+    /// Runs one episode on every env (env i reset with `seeds[i]`). With `goals`, the
+    /// behaviour goal is chosen by it; without, it is the task's desired goal.
+    /// `with_q` also evaluates the critic on every action taken.
+    pub fn run(
+        &mut self,
+        agent: &Ddpg,
+        seeds: &[u64],
+        goals: &mut dyn BehaviourGoals,
+        exploration: Option<Exploration>,
+        with_q: bool,
+        rng: &mut Rng,
+    ) -> mamic_sim::Result<RolloutResult> {
+        let n = self.envs.len();
+        assert_eq!(seeds.len(), n, "one seed per environment");
+        let obs_size = self.observation_size();
+        let starts: Vec<_> = self.envs.envs_mut().iter_mut().zip(seeds).map(|(e, &s)| e.reset(Some(s))).collect();
+        let behaviour: Vec<[f64; GOAL_SIZE]> = starts.iter().map(|s| goals.choose(s, rng)).collect();
+        let goal_rows: Vec<f64> = behaviour.iter().flatten().copied().collect();
+        let mut episodes: Vec<Episode> = starts
+            .iter()
+            .zip(&behaviour)
+            .map(|(_, g)| Episode {
+                obs: Vec::with_capacity((self.horizon + 1) * obs_size),
+                achieved: Vec::with_capacity((self.horizon + 1) * GOAL_SIZE),
+                goal: *g,
+                actions: Vec::with_capacity(self.horizon * ACTION_SIZE),
+                activated: None,
+                success: false,
+            })
+            .collect();
+        let mut current_obs: Vec<f64> = Vec::with_capacity(n * obs_size);
+        for (ep, s) in episodes.iter_mut().zip(&starts) {
+            ep.obs.extend(s.observation.iter().map(|&x| x as f32));
+            ep.achieved.extend_from_slice(&s.achieved_goal);
+            current_obs.extend_from_slice(&s.observation);
+        }
+        let mut q_sum = 0.0;
+        let mut flags: Vec<Vec<bool>> = vec![Vec::new(); n];
+        for _ in 0..self.horizon {
+            let mut actions = agent.act(&current_obs, &goal_rows);
+            if let Some(x) = exploration {
+                for a in actions.chunks_exact_mut(ACTION_SIZE) {
+                    explore(a, x.noise_eps, x.random_eps, rng);
+                }
+            }
+            if with_q {
+                q_sum += agent.q_values(&current_obs, &goal_rows, &actions).iter().map(|&q| q as f64).sum::<f64>();
+            }
+            let env_actions: Vec<[f64; 4]> = actions.chunks_exact(ACTION_SIZE).map(|a| [a[0] as f64, a[1] as f64, a[2] as f64, a[3] as f64]).collect();
+            let steps = self.envs.step(&env_actions)?;
+            current_obs.clear();
+            for (i, (ep, step)) in episodes.iter_mut().zip(&steps).enumerate() {
+                ep.actions.extend_from_slice(&actions[i * ACTION_SIZE..(i + 1) * ACTION_SIZE]);
+                ep.obs.extend(step.obs.observation.iter().map(|&x| x as f32));
+                ep.achieved.extend_from_slice(&step.obs.achieved_goal);
+                current_obs.extend_from_slice(&step.obs.observation);
+                if let Some(f) = step.info.receptor_activated {
+                    if flags[i].is_empty() {
+                        // Activation cannot hold at reset: the object starts outside the receptor.
+                        flags[i].push(false);
+                    }
+                    flags[i].push(f);
+                }
+            }
+        }
+        // Success at the last step, judged against the behaviour goal by the scene's own
+        // reward (for the task's goal this is exactly `info.is_success`).
+        let last_achieved: Vec<f64> = episodes.iter().flat_map(|e| e.achieved[self.horizon * GOAL_SIZE..].to_vec()).collect();
+        for (ep, f) in episodes.iter_mut().zip(flags) {
+            if !f.is_empty() {
+                ep.activated = Some(f);
+            }
+        }
+        let last_flags: Option<Vec<bool>> = episodes.iter().map(|e| e.activated.as_ref().map(|f| f[self.horizon])).collect();
+        let rewards = self.compute_reward(&last_achieved, &goal_rows, last_flags.as_deref())?;
+        for (ep, r) in episodes.iter_mut().zip(rewards) {
+            ep.success = r == 0.0;
+        }
+        let mean_q = if with_q { q_sum / (n * self.horizon) as f64 } else { f64::NAN };
+        Ok(RolloutResult { episodes, mean_q })
+    }
+}

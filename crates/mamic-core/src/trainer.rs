@@ -1,0 +1,346 @@
+//! The training loop of baselines' HER (`FETCH_SPEC.md` §2.4): epochs of cycles; each
+//! cycle runs `episodes_per_worker` episodes on every rollout worker with exploration,
+//! stores them, updates the normalisers from relabelled samples of them, takes
+//! `updates_per_cycle` gradient steps and moves the targets once; each epoch ends with
+//! deterministic test episodes on the task's own goals.
+//!
+//! Everything that decides the future of a run (networks, targets, optimiser moments,
+//! normalisers, replay buffer, the generator, counters) is in `checkpoint()`, so that a
+//! resumed run continues exactly as one that never stopped.
+use crate::checkpoint::{Array, Checkpoint};
+use crate::config::{Algo, TrainConfig};
+use crate::ddpg::{Ddpg, UpdateStats};
+use crate::error::{CoreError, Result};
+use crate::goals::{BehaviourGoals, TaskGoals};
+use crate::metrics::MetricsRow;
+use crate::normalizer::Normalizer;
+use crate::relabel::{GoalRelabeler, HerRelabeler};
+use crate::replay::{sample_transitions, BufferMeta, EpisodeSlice, ReplayBuffer};
+use crate::rollout::{Exploration, RolloutWorkers};
+use mamic_sim::rng::{derive_seed, Rng};
+use mamic_sim::vec_env::VecEnv;
+use mamic_sim::GoalEnv;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::time::Instant;
+
+/// Seed streams: each use of the run seed gets its own child seed.
+const STREAM_LEARNER: u64 = 1;
+const STREAM_NETWORKS: u64 = 2;
+const STREAM_TRAIN_EPISODES: u64 = 3;
+const STREAM_TEST_EPISODES: u64 = 4;
+
+/// Counters and history that travel with the checkpoint.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Progress {
+    pub epochs_done: usize,
+    pub env_steps: u64,
+    pub updates: u64,
+    pub train_episodes: u64,
+    pub test_episodes: u64,
+    pub best_test_success: Option<f64>,
+    pub wall_seconds: f64,
+    pub metrics: Vec<MetricsRow>,
+}
+
+/// What a running epoch reports to a progress display.
+#[derive(Clone, Copy, Debug)]
+pub struct CycleReport {
+    pub epoch: usize,
+    pub cycle: usize,
+    pub cycles: usize,
+    pub env_steps: u64,
+    pub seconds_in_epoch: f64,
+}
+
+pub struct Trainer<E: GoalEnv> {
+    config: TrainConfig,
+    workers: RolloutWorkers<E>,
+    agent: Ddpg,
+    buffer: ReplayBuffer,
+    relabeler: Box<dyn GoalRelabeler>,
+    goals: Box<dyn BehaviourGoals>,
+    rng: Rng,
+    progress: Progress,
+}
+
+#[derive(Serialize, Deserialize)]
+struct CheckpointMeta {
+    kind: String,
+    config: TrainConfig,
+    progress: Progress,
+    rng: [u64; 4],
+    obs_normalizer: Normalizer,
+    goal_normalizer: Normalizer,
+    actor_adam_steps: u64,
+    critic_adam_steps: u64,
+    buffer: Option<BufferMeta>,
+}
+
+/// Which checkpoint: `Latest` carries the whole training state, `Best` only the policy.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CheckpointKind {
+    Latest,
+    Best,
+}
+
+pub fn torch_device(name: &str) -> Result<tch::Device> {
+    match name {
+        "cpu" => Ok(tch::Device::Cpu),
+        "cuda" | "cuda:0" if tch::Cuda::is_available() => Ok(tch::Device::Cuda(0)),
+        n if n.starts_with("cuda:") && tch::Cuda::is_available() => n[5..]
+            .parse()
+            .map(tch::Device::Cuda)
+            .map_err(|_| CoreError::Config { origin: "run.device".into(), message: format!("{n:?} is not cuda:N") }),
+        n => Err(CoreError::Config { origin: "run.device".into(), message: format!("{n:?} asked for, but libtorch sees no CUDA device") }),
+    }
+}
+
+impl<E: GoalEnv> Trainer<E> {
+    /// A fresh run on the given environments (one per rollout worker).
+    pub fn new(config: TrainConfig, envs: VecEnv<E>) -> Result<Self> {
+        config.validate("config")?;
+        tch::set_num_threads(config.run.torch_threads.max(1) as i32);
+        let device = torch_device(&config.run.device)?;
+        let workers = RolloutWorkers::new(envs);
+        let obs_size = workers.observation_size();
+        let mut net_rng = Rng::new(derive_seed(config.run.seed, STREAM_NETWORKS));
+        let agent = Ddpg::new(&config.ddpg, &config.normalizer, obs_size, &mut net_rng, device);
+        let buffer = ReplayBuffer::new(config.replay.buffer_size, workers.horizon(), obs_size);
+        let relabeler: Box<dyn GoalRelabeler> = Box::new(HerRelabeler { strategy: config.replay.strategy, probability: config.relabel_probability() });
+        Ok(Trainer {
+            rng: Rng::new(derive_seed(config.run.seed, STREAM_LEARNER)),
+            config,
+            workers,
+            agent,
+            buffer,
+            relabeler,
+            goals: Box::new(TaskGoals),
+            progress: Progress::default(),
+        })
+    }
+
+    /// Replaces HER's relabelling (a curriculum's goal-sampling strategy).
+    pub fn set_relabeler(&mut self, relabeler: Box<dyn GoalRelabeler>) {
+        self.relabeler = relabeler;
+    }
+    /// Replaces the choice of behaviour goals (a curriculum's goal generator).
+    pub fn set_behaviour_goals(&mut self, goals: Box<dyn BehaviourGoals>) {
+        self.goals = goals;
+    }
+
+    pub fn config(&self) -> &TrainConfig {
+        &self.config
+    }
+    pub fn progress(&self) -> &Progress {
+        &self.progress
+    }
+    pub fn agent(&self) -> &Ddpg {
+        &self.agent
+    }
+    pub fn buffer(&self) -> &ReplayBuffer {
+        &self.buffer
+    }
+    pub fn workers_mut(&mut self) -> &mut RolloutWorkers<E> {
+        &mut self.workers
+    }
+    pub fn is_finished(&self) -> bool {
+        self.progress.epochs_done >= self.config.schedule.epochs
+    }
+
+    fn episode_seeds(&self, stream: u64, first: u64) -> Vec<u64> {
+        let base = derive_seed(self.config.run.seed, stream);
+        (0..self.workers.len() as u64).map(|i| derive_seed(base, first + i)).collect()
+    }
+
+    /// Runs one training round (one episode per worker), stores it and updates the
+    /// normalisers from relabelled samples of it. Returns the successes.
+    fn collect(&mut self) -> Result<usize> {
+        let seeds = self.episode_seeds(STREAM_TRAIN_EPISODES, self.progress.train_episodes);
+        let exploration = Exploration { noise_eps: self.config.exploration.noise_eps, random_eps: self.config.exploration.random_eps };
+        let result = self.workers.run(&self.agent, &seeds, self.goals.as_mut(), Some(exploration), false, &mut self.rng)?;
+        let episodes = result.episodes;
+        self.progress.train_episodes += episodes.len() as u64;
+        self.progress.env_steps += (episodes.len() * self.workers.horizon()) as u64;
+        self.goals.observe(&episodes);
+        self.buffer.store(&episodes, &mut self.rng);
+        // baselines: T x (episodes) relabelled transitions from the new episodes feed the normalisers.
+        let workers = &self.workers;
+        let reward = |a: &[f64], d: &[f64], f: Option<&[bool]>| workers.compute_reward(a, d, f);
+        let samples = episodes.len() * self.workers.horizon();
+        let batch = sample_transitions(&EpisodeSlice::new(&episodes), samples, self.relabeler.as_mut(), &reward, &mut self.rng)?;
+        self.agent.update_normalizers(&batch);
+        Ok(episodes.iter().filter(|e| e.success).count())
+    }
+
+    /// One gradient step on a sampled, relabelled batch.
+    fn update(&mut self) -> Result<UpdateStats> {
+        let workers = &self.workers;
+        let reward = |a: &[f64], d: &[f64], f: Option<&[bool]>| workers.compute_reward(a, d, f);
+        let batch = sample_transitions(&self.buffer, self.config.ddpg.batch_size, self.relabeler.as_mut(), &reward, &mut self.rng)?;
+        let stats = self.agent.update(&batch);
+        self.progress.updates += 1;
+        for (what, value) in [("critic loss", stats.critic_loss), ("actor loss", stats.actor_loss)] {
+            if !value.is_finite() {
+                return Err(CoreError::NonFinite { epoch: self.progress.epochs_done + 1, update: self.progress.updates as usize, what, value });
+            }
+        }
+        Ok(stats)
+    }
+
+    /// Deterministic test episodes on the task's goals: (success rate, mean Q).
+    pub fn test(&mut self) -> Result<(f64, f64)> {
+        let rounds = self.config.schedule.test_episodes_per_worker;
+        let (mut successes, mut episodes, mut q_sum) = (0usize, 0usize, 0.0);
+        for _ in 0..rounds {
+            let seeds = self.episode_seeds(STREAM_TEST_EPISODES, self.progress.test_episodes);
+            let result = self.workers.run(&self.agent, &seeds, &mut TaskGoals, None, true, &mut self.rng)?;
+            self.progress.test_episodes += result.episodes.len() as u64;
+            successes += result.episodes.iter().filter(|e| e.success).count();
+            episodes += result.episodes.len();
+            q_sum += result.mean_q;
+        }
+        if episodes == 0 {
+            return Ok((f64::NAN, f64::NAN));
+        }
+        Ok((successes as f64 / episodes as f64, q_sum / rounds as f64))
+    }
+
+    /// Trains one epoch and returns its metrics row. `on_cycle` is called after each cycle.
+    pub fn train_epoch(&mut self, on_cycle: &mut dyn FnMut(CycleReport)) -> Result<MetricsRow> {
+        let started = Instant::now();
+        let schedule = self.config.schedule.clone();
+        let (mut train_successes, mut train_episodes) = (0usize, 0usize);
+        let (mut critic_sum, mut actor_sum, mut n_updates) = (0.0, 0.0, 0usize);
+        for cycle in 0..schedule.cycles_per_epoch {
+            for _ in 0..schedule.episodes_per_worker {
+                train_successes += self.collect()?;
+                train_episodes += self.workers.len();
+            }
+            for _ in 0..schedule.updates_per_cycle {
+                let stats = self.update()?;
+                critic_sum += stats.critic_loss;
+                actor_sum += stats.actor_loss;
+                n_updates += 1;
+            }
+            self.agent.update_targets();
+            on_cycle(CycleReport {
+                epoch: self.progress.epochs_done + 1,
+                cycle: cycle + 1,
+                cycles: schedule.cycles_per_epoch,
+                env_steps: self.progress.env_steps,
+                seconds_in_epoch: started.elapsed().as_secs_f64(),
+            });
+        }
+        let (test_success, mean_q) = self.test()?;
+        let epoch_seconds = started.elapsed().as_secs_f64();
+        self.progress.epochs_done += 1;
+        self.progress.wall_seconds += epoch_seconds;
+        let mean = |sum: f64| if n_updates == 0 { f64::NAN } else { sum / n_updates as f64 };
+        let row = MetricsRow {
+            epoch: self.progress.epochs_done,
+            env_steps: self.progress.env_steps,
+            updates: self.progress.updates,
+            test_success,
+            train_success: train_successes as f64 / train_episodes.max(1) as f64,
+            mean_q,
+            actor_loss: mean(actor_sum),
+            critic_loss: mean(critic_sum),
+            epoch_seconds,
+            wall_seconds: self.progress.wall_seconds,
+        };
+        self.progress.metrics.push(row.clone());
+        Ok(row)
+    }
+
+    /// True if the last epoch's test success is the best so far (ties count, as the baselines).
+    pub fn note_best(&mut self) -> bool {
+        let Some(last) = self.progress.metrics.last() else { return false };
+        let better = self.progress.best_test_success.is_none_or(|b| last.test_success >= b);
+        if better {
+            self.progress.best_test_success = Some(last.test_success);
+        }
+        better
+    }
+
+    /// The training state (Latest) or the policy alone (Best).
+    pub fn checkpoint(&self, kind: CheckpointKind) -> Checkpoint {
+        let mut ck = Checkpoint::new(serde_json::Value::Null);
+        ck.push("actor", Array::F32(self.agent.actor.to_vec()));
+        ck.push("critic", Array::F32(self.agent.critic.to_vec()));
+        let mut buffer = None;
+        if kind == CheckpointKind::Latest {
+            ck.push("actor_target", Array::F32(self.agent.actor_target.to_vec()));
+            ck.push("critic_target", Array::F32(self.agent.critic_target.to_vec()));
+            for (name, adam) in [("actor_adam", &self.agent.actor_optimizer), ("critic_adam", &self.agent.critic_optimizer)] {
+                let (_, m, v) = adam.state();
+                ck.push(&format!("{name}.m"), Array::F32(m));
+                ck.push(&format!("{name}.v"), Array::F32(v));
+            }
+            buffer = Some(self.buffer.save_into(&mut ck));
+        }
+        let meta = CheckpointMeta {
+            kind: match kind {
+                CheckpointKind::Latest => "latest".into(),
+                CheckpointKind::Best => "best".into(),
+            },
+            config: self.config.clone(),
+            progress: self.progress.clone(),
+            rng: self.rng.state(),
+            obs_normalizer: self.agent.obs_normalizer.clone(),
+            goal_normalizer: self.agent.goal_normalizer.clone(),
+            actor_adam_steps: self.agent.actor_optimizer.steps(),
+            critic_adam_steps: self.agent.critic_optimizer.steps(),
+            buffer,
+        };
+        ck.meta = serde_json::to_value(meta).expect("checkpoint metadata serialises");
+        ck
+    }
+
+    /// The config stored in a checkpoint file (to rebuild its environments first).
+    pub fn config_of(path: &Path) -> Result<(TrainConfig, Checkpoint)> {
+        let ck = Checkpoint::load(path)?;
+        let meta: CheckpointMeta = serde_json::from_value(ck.meta.clone())
+            .map_err(|e| CoreError::Checkpoint { path: path.into(), message: format!("bad metadata: {e}") })?;
+        Ok((meta.config, ck))
+    }
+
+    /// Rebuilds a trainer from a checkpoint: the whole training state from a Latest one,
+    /// the policy (for evaluation) from a Best one.
+    pub fn from_checkpoint(ck: &Checkpoint, path: &Path, envs: VecEnv<E>) -> Result<Self> {
+        let bad = |message: String| CoreError::Checkpoint { path: path.into(), message };
+        let meta: CheckpointMeta = serde_json::from_value(ck.meta.clone()).map_err(|e| bad(format!("bad metadata: {e}")))?;
+        let mut trainer = Trainer::new(meta.config.clone(), envs)?;
+        if meta.obs_normalizer.size() != trainer.agent.obs_size() {
+            return Err(bad(format!("observation size {} does not match the scene's {}", meta.obs_normalizer.size(), trainer.agent.obs_size())));
+        }
+        let agent = &mut trainer.agent;
+        let loaded = agent.actor.load(ck.f32(path, "actor")?) && agent.critic.load(ck.f32(path, "critic")?);
+        if !loaded {
+            return Err(bad("network sizes do not match the config".into()));
+        }
+        agent.obs_normalizer = meta.obs_normalizer;
+        agent.goal_normalizer = meta.goal_normalizer;
+        trainer.progress = meta.progress;
+        trainer.rng = Rng::from_state(meta.rng);
+        if let Some(buffer) = meta.buffer {
+            let agent = &mut trainer.agent;
+            let targets = agent.actor_target.load(ck.f32(path, "actor_target")?) && agent.critic_target.load(ck.f32(path, "critic_target")?);
+            let adams = agent.actor_optimizer.restore(meta.actor_adam_steps, ck.f32(path, "actor_adam.m")?, ck.f32(path, "actor_adam.v")?)
+                && agent.critic_optimizer.restore(meta.critic_adam_steps, ck.f32(path, "critic_adam.m")?, ck.f32(path, "critic_adam.v")?);
+            if !(targets && adams) {
+                return Err(bad("target or optimiser sizes do not match the networks".into()));
+            }
+            trainer.buffer = ReplayBuffer::load_from(buffer, ck, path)?;
+        }
+        Ok(trainer)
+    }
+
+    /// The algorithm's label for displays.
+    pub fn algo_name(&self) -> &'static str {
+        match self.config.algo {
+            Algo::Her => "DDPG+HER",
+            Algo::Ddpg => "DDPG",
+        }
+    }
+}

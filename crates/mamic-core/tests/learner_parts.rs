@@ -1,0 +1,146 @@
+//! The learner's parts: Polyak averaging, target clipping, checkpoints, config errors,
+//! and that a run resumed from a checkpoint equals one that never stopped.
+mod common;
+use common::*;
+use mamic_core::checkpoint::{Array, Checkpoint};
+use mamic_core::ddpg::Ddpg;
+use mamic_core::nets::Mlp;
+use mamic_core::replay::{GoalSource, TransitionBatch, TransitionIndex};
+use mamic_core::trainer::CheckpointKind;
+use mamic_core::{Algo, TrainConfig, Trainer};
+use mamic_sim::rng::Rng;
+
+#[test]
+fn polyak_moves_targets_a_twentieth_of_the_way() {
+    let mut rng = Rng::new(1);
+    let main = Mlp::new(&[3, 8, 2], &mut rng, tch::Device::Cpu);
+    let mut target = Mlp::new(&[3, 8, 2], &mut rng, tch::Device::Cpu);
+    let (m, t0) = (main.to_vec(), target.to_vec());
+    target.polyak_towards(&main, 0.95);
+    for ((after, before), m) in target.to_vec().iter().zip(&t0).zip(&m) {
+        let expected = 0.95 * before + 0.05 * m;
+        assert!((after - expected).abs() < 1e-6, "{after} vs {expected}");
+    }
+}
+
+fn batch_of(rewards: f64, rows: usize, obs_size: usize) -> TransitionBatch {
+    TransitionBatch {
+        obs: vec![0.1; rows * obs_size],
+        next_obs: vec![0.2; rows * obs_size],
+        goals: vec![0.3; rows * 3],
+        actions: vec![0.0; rows * 4],
+        rewards: vec![rewards; rows],
+        indices: vec![TransitionIndex { episode: 0, t: 0 }; rows],
+        sources: vec![GoalSource::Behaviour; rows],
+    }
+}
+
+#[test]
+fn critic_targets_are_clipped_to_minus_fifty_and_zero() {
+    let config = TrainConfig::default();
+    let mut agent = Ddpg::new(&config.ddpg, &config.normalizer, 3, &mut Rng::new(2), tch::Device::Cpu);
+    assert!((agent.return_floor() + 50.0).abs() < 1e-9, "floor {}", agent.return_floor());
+    // Push the target critic's output bias far up, then far down.
+    let mut params = agent.critic_target.to_vec();
+    let last = params.len() - 1;
+    for (bias, reward, expected) in [(1000.0, 0.0, 0.0), (-1000.0, -1.0, -50.0)] {
+        params[last] = bias;
+        assert!(agent.critic_target.load(&params));
+        let y = agent.targets(&batch_of(reward, 16, 3));
+        assert!(y.iter().all(|&v| (v as f64 - expected).abs() < 1e-4), "bias {bias}: targets {:?}", &y[..4]);
+    }
+    // In range, y = r + gamma Q'.
+    params[last] = -10.0;
+    assert!(agent.critic_target.load(&params));
+    let y = agent.targets(&batch_of(-1.0, 4, 3));
+    assert!(y.iter().all(|&v| v < -1.0 && v > -50.0));
+}
+
+#[test]
+fn checkpoint_files_round_trip_and_detect_damage() {
+    let dir = tempdir("ckpt");
+    let path = dir.join("a.mamic");
+    let mut ck = Checkpoint::new(serde_json::json!({"x": 1.5}));
+    ck.push("f", Array::F32(vec![1.0, -2.5, f32::MIN_POSITIVE]));
+    ck.push("d", Array::F64(vec![std::f64::consts::PI]));
+    ck.push("b", Array::Bool(vec![true, false]));
+    ck.save(&path).unwrap();
+    let back = Checkpoint::load(&path).unwrap();
+    assert_eq!(back, ck);
+    let mut bytes = std::fs::read(&path).unwrap();
+    let middle = bytes.len() / 2;
+    bytes[middle] ^= 0x40;
+    std::fs::write(&path, &bytes).unwrap();
+    let err = Checkpoint::load(&path).unwrap_err().to_string();
+    assert!(err.contains("a.mamic") && err.contains("checksum"), "{err}");
+    std::fs::write(&path, &bytes[..bytes.len() / 3]).unwrap();
+    assert!(Checkpoint::load(&path).unwrap_err().to_string().contains("checksum"));
+    let err = Checkpoint::load(&dir.join("missing.mamic")).unwrap_err().to_string();
+    assert!(err.contains("missing.mamic") && err.contains("no such file"), "{err}");
+    std::fs::write(&path, b"not a checkpoint at all, just text").unwrap();
+    assert!(Checkpoint::load(&path).unwrap_err().to_string().contains("bad magic"));
+}
+
+#[test]
+fn config_errors_name_the_field() {
+    let err = TrainConfig::from_toml("[ddpg]\nbatch_sise = 3\n", "my.toml").unwrap_err().to_string();
+    assert!(err.contains("my.toml") && err.contains("batch_sise"), "{err}");
+    let err = TrainConfig::from_toml("[ddpg]\nbatch_size = \"big\"\n", "my.toml").unwrap_err().to_string();
+    assert!(err.contains("batch_size"), "{err}");
+    let err = TrainConfig::from_toml("[ddpg]\ngamma = 1.5\n", "my.toml").unwrap_err().to_string();
+    assert!(err.contains("ddpg.gamma") && err.contains("1.5"), "{err}");
+    let mut c = TrainConfig::default();
+    let err = c.set("ddpg.nope=1").unwrap_err().to_string();
+    assert!(err.contains("ddpg.nope"), "{err}");
+    let err = c.set("ddpg.batch_size=-4").unwrap_err().to_string();
+    assert!(err.contains("ddpg.batch_size"), "{err}");
+    c.set("ddpg.batch_size=512").unwrap();
+    c.set("algo=ddpg").unwrap();
+    assert_eq!((c.ddpg.batch_size, c.algo), (512, Algo::Ddpg));
+    // A written config reads back as the same config.
+    assert_eq!(TrainConfig::from_toml(&c.to_toml(), "round trip").unwrap(), c);
+}
+
+fn tempdir(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("mamic-core-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn without_wall_clock(rows: &[mamic_core::metrics::MetricsRow]) -> Vec<String> {
+    rows.iter().map(|r| format!("{} {} {} {} {} {} {} {}", r.epoch, r.env_steps, r.updates, r.test_success, r.train_success, r.mean_q, r.actor_loss, r.critic_loss)).collect()
+}
+
+#[test]
+fn same_seed_same_metrics_and_resume_equals_uninterrupted() {
+    let mut config = point_mass_config(Algo::Her, 5);
+    config.schedule.epochs = 3;
+    config.schedule.cycles_per_epoch = 4;
+    let run = |config: &TrainConfig| {
+        let mut t = Trainer::new(config.clone(), point_mass_envs(2)).unwrap();
+        while !t.is_finished() {
+            t.train_epoch(&mut |_| {}).unwrap();
+        }
+        without_wall_clock(&t.progress().metrics)
+    };
+    let straight = run(&config);
+    assert_eq!(straight, run(&config), "same seed, same metrics");
+    let mut other = config.clone();
+    other.run.seed = 6;
+    assert_ne!(straight, run(&other), "another seed, other metrics");
+
+    // One epoch, checkpoint to disk, a new process's worth of state from the file, the rest.
+    let dir = tempdir("resume");
+    let path = dir.join("latest.mamic");
+    let mut first = Trainer::new(config.clone(), point_mass_envs(2)).unwrap();
+    first.train_epoch(&mut |_| {}).unwrap();
+    first.checkpoint(CheckpointKind::Latest).save(&path).unwrap();
+    drop(first);
+    let ck = Checkpoint::load(&path).unwrap();
+    let mut resumed = Trainer::from_checkpoint(&ck, &path, point_mass_envs(2)).unwrap();
+    while !resumed.is_finished() {
+        resumed.train_epoch(&mut |_| {}).unwrap();
+    }
+    assert_eq!(without_wall_clock(&resumed.progress().metrics), straight);
+}
