@@ -73,6 +73,9 @@ pub struct LearnerArgs {
     /// libtorch threads.
     #[arg(long, default_value_t = 1)]
     torch_threads: usize,
+    /// Override a config field, e.g. --set ddpg.batch_size=2048 (repeatable).
+    #[arg(long = "set", value_name = "SECTION.FIELD=VALUE")]
+    set: Vec<String>,
 }
 
 /// `mamic bench learner`.
@@ -81,11 +84,15 @@ pub fn learner(args: LearnerArgs) -> Result<()> {
     config.validate("command line")?;
     config.run.torch_threads = args.torch_threads;
     config.run.workers = args.workers;
+    for assignment in &args.set {
+        config.set(assignment)?;
+    }
     let obs_size = FetchEnv::observation_size_for(config.scene_config().kind);
     let u = mamic_core::bench::measure_updates(&config, obs_size, args.seconds);
     println!(
-        "updates (batch {}, {} torch thread(s), {}): {:.1} updates/s = {:.1} GFLOP/s of matmul work ({:.0} MFLOP per update)",
+        "updates (batch {}, {:?} matmuls, {} torch thread(s), {}): {:.1} updates/s = {:.1} GFLOP/s of matmul work ({:.0} MFLOP per update)",
         u.batch,
+        u.precision,
         u.threads,
         args.scene,
         u.updates_per_second,

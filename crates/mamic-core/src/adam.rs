@@ -4,6 +4,10 @@
 use crate::nets::{load_into, tensor_to_vec};
 use tch::{Kind, Tensor};
 
+/// Below this a moment is set to zero (f32's smallest normal number is 1.2e-38).
+const DENORMAL_FLOOR: f64 = 1e-30;
+const FLUSH_EVERY: u64 = 50;
+
 pub struct Adam {
     pub lr: f64,
     pub beta1: f64,
@@ -33,6 +37,17 @@ impl Adam {
             // m <- b1 m + (1 - b1) g and v <- b2 v + (1 - b2) g^2, as lerps (one pass each).
             let _ = self.m.lerp_(grad, 1.0 - self.beta1);
             let _ = self.v.lerp_(&grad.square(), 1.0 - self.beta2);
+            // The moments of units whose gradient is exactly zero (dead ReLUs) decay into
+            // the denormal range, where x86 arithmetic is many times slower; libtorch's
+            // worker threads do not flush them (see nets::FlushDenormals), so do it here.
+            // Every FLUSH_EVERY steps is enough: a moment just above the floor decays by
+            // at most 0.9^FLUSH_EVERY before the next flush, staying far from 1.2e-38.
+            if self.steps % FLUSH_EVERY == 0 {
+                for moment in [&mut self.m, &mut self.v] {
+                    let tiny = moment.abs().lt(DENORMAL_FLOOR);
+                    let _ = moment.masked_fill_(&tiny, 0.0);
+                }
+            }
             let mut denominator = self.v.sqrt();
             let _ = denominator.g_add_scalar_(self.eps);
             let _ = params.addcdiv_(&(&self.m * -lr_t), &denominator);

@@ -51,6 +51,7 @@ pub fn update_gemms(actor: &[(i64, i64)], critic: &[(i64, i64)], batch: i64) -> 
 
 #[derive(Clone, Debug)]
 pub struct UpdateFigures {
+    pub precision: Kind,
     pub batch: usize,
     pub threads: i32,
     pub updates_per_second: f64,
@@ -93,20 +94,30 @@ pub fn measure_updates(config: &TrainConfig, obs_size: usize, seconds: f64) -> U
     let gemms = update_gemms(agent.actor.layer_sizes(), agent.critic.layer_sizes(), config.ddpg.batch_size as i64);
     let flops_per_update: f64 = gemms.iter().map(Gemm::flops).sum();
     UpdateFigures {
+        precision: matmul_kind(config),
         batch: config.ddpg.batch_size,
         threads: tch::get_num_threads(),
         updates_per_second,
         update_gflops: updates_per_second * flops_per_update / 1e9,
-        matmul_gflops: matmul_rate(&gemms, seconds) / 1e9,
+        matmul_gflops: matmul_rate(&gemms, seconds, matmul_kind(config)) / 1e9,
         flops_per_update,
     }
 }
 
-/// FLOP/s of running the given GEMMs back to back with plain `matmul` on fresh-free inputs.
-pub fn matmul_rate(gemms: &[Gemm], seconds: f64) -> f64 {
+/// The element kind of the update's matrix multiplies.
+pub fn matmul_kind(config: &TrainConfig) -> Kind {
+    match config.ddpg.matmul_precision {
+        crate::config::MatmulPrecision::F32 => Kind::Float,
+        crate::config::MatmulPrecision::Bf16 => Kind::BFloat16,
+    }
+}
+
+/// FLOP/s of running the given GEMMs back to back with plain `matmul` on prepared
+/// inputs of the given kind.
+pub fn matmul_rate(gemms: &[Gemm], seconds: f64, kind: Kind) -> f64 {
     let operands: Vec<(Tensor, Tensor)> = gemms
         .iter()
-        .map(|g| (Tensor::randn([g.m, g.k], (Kind::Float, Device::Cpu)), Tensor::randn([g.k, g.n], (Kind::Float, Device::Cpu))))
+        .map(|g| (Tensor::randn([g.m, g.k], (kind, Device::Cpu)), Tensor::randn([g.k, g.n], (kind, Device::Cpu))))
         .collect();
     let flops_per_round: f64 = gemms.iter().map(Gemm::flops).sum();
     tch::no_grad(|| {

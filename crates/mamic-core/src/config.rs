@@ -50,6 +50,17 @@ pub struct DdpgConfig {
     pub batch_size: usize,
     /// Clip critic targets to [-1 / (1 - gamma), 0].
     pub clip_return: bool,
+    /// Arithmetic of the networks' matrix multiplies: `f32`, or `bf16` (bfloat16 inputs
+    /// and weights, float32 parameters, optimiser and losses), several times faster on
+    /// CPUs with AMX or AVX512-BF16.
+    pub matmul_precision: MatmulPrecision,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MatmulPrecision {
+    F32,
+    Bf16,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -151,6 +162,7 @@ impl Default for DdpgConfig {
             action_l2: 1.0,
             batch_size: 256,
             clip_return: true,
+            matmul_precision: MatmulPrecision::F32,
         }
     }
 }

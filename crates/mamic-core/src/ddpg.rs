@@ -3,7 +3,7 @@
 //! networks, clipped to [-1/(1-gamma), 0]; actor loss -Q + action_l2 * mean(pi^2); both
 //! gradients from the same (pre-update) networks; targets move by Polyak once per cycle.
 use crate::adam::Adam;
-use crate::config::{DdpgConfig, NormalizerConfig};
+use crate::config::{DdpgConfig, MatmulPrecision, NormalizerConfig};
 use crate::nets::Mlp;
 use crate::normalizer::Normalizer;
 use crate::replay::{TransitionBatch, GOAL_SIZE};
@@ -41,10 +41,12 @@ impl Ddpg {
         let input = obs_size + GOAL_SIZE;
         let hidden = vec![config.hidden_units; config.hidden_layers];
         let sizes = |first: usize, last: usize| [vec![first], hidden.clone(), vec![last]].concat();
-        let actor = Mlp::new(&sizes(input, ACTION_SIZE), rng, device);
-        let critic = Mlp::new(&sizes(input + ACTION_SIZE, 1), rng, device);
-        let mut actor_target = Mlp::new(&sizes(input, ACTION_SIZE), rng, device);
-        let mut critic_target = Mlp::new(&sizes(input + ACTION_SIZE, 1), rng, device);
+        let bf16 = config.matmul_precision == MatmulPrecision::Bf16;
+        let mlp = |rng: &mut Rng, first: usize, last: usize| Mlp::new(&sizes(first, last), rng, device).with_bf16_matmuls(bf16);
+        let actor = mlp(rng, input, ACTION_SIZE);
+        let critic = mlp(rng, input + ACTION_SIZE, 1);
+        let mut actor_target = mlp(rng, input, ACTION_SIZE);
+        let mut critic_target = mlp(rng, input + ACTION_SIZE, 1);
         actor_target.set_trainable(false);
         critic_target.set_trainable(false);
         actor_target.copy_from(&actor);

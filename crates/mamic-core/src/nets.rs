@@ -17,6 +17,8 @@ pub struct Mlp {
     leaves: Vec<(Tensor, Tensor)>,
     /// (inputs, outputs) of each layer.
     layers: Vec<(i64, i64)>,
+    /// The kind the layers compute in (Float, or BFloat16 with float32 parameters).
+    compute: Kind,
 }
 
 impl Mlp {
@@ -39,7 +41,14 @@ impl Mlp {
             offset += n_out;
             leaves.push((w, b));
         }
-        Mlp { params, leaves, layers }
+        Mlp { params, leaves, layers, compute: Kind::Float }
+    }
+
+    /// Computes the layers in bfloat16 (the parameters, their gradients and the output
+    /// stay float32).
+    pub fn with_bf16_matmuls(mut self, bf16: bool) -> Self {
+        self.compute = if bf16 { Kind::BFloat16 } else { Kind::Float };
+        self
     }
 
     /// The flat parameter vector.
@@ -80,15 +89,20 @@ impl Mlp {
     }
 
     pub fn forward(&self, x: &Tensor) -> Tensor {
-        let mut h = x.shallow_clone();
+        let low = self.compute != Kind::Float;
+        let mut h = if low { x.to_kind(self.compute) } else { x.shallow_clone() };
         let last = self.leaves.len() - 1;
         for (i, (w, b)) in self.leaves.iter().enumerate() {
-            h = h.linear(w, Some(b));
+            h = if low { h.linear(&w.to_kind(self.compute), Some(&b.to_kind(self.compute))) } else { h.linear(w, Some(b)) };
             if i < last {
                 h = h.relu();
             }
         }
-        h
+        if low {
+            h.to_kind(Kind::Float)
+        } else {
+            h
+        }
     }
 
     /// Copies another network's parameters (same shape) into this one.

@@ -166,10 +166,9 @@ impl EpisodeStore for EpisodeSlice<'_> {
     }
 }
 
-/// The replay buffer: fixed-size arrays of episodes; sequential until full, then random
-/// replacement of stored episodes (baselines, not FIFO).
-#[derive(Clone, Debug, PartialEq)]
-pub struct ReplayBuffer {
+/// The buffer's sizes and counters (its arrays travel separately, in binary).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct BufferMeta {
     capacity: usize,
     horizon: usize,
     obs_size: usize,
@@ -177,6 +176,13 @@ pub struct ReplayBuffer {
     len: usize,
     /// Episodes ever stored (including replaced ones).
     stored_total: u64,
+}
+
+/// The replay buffer: fixed-size arrays of episodes; sequential until full, then random
+/// replacement of stored episodes (baselines, not FIFO).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReplayBuffer {
+    meta: BufferMeta,
     obs: Vec<f32>,
     achieved: Vec<f64>,
     goals: Vec<f64>,
@@ -189,12 +195,7 @@ impl ReplayBuffer {
     /// activation flags is learnt from the first one stored.
     pub fn new(transitions: usize, horizon: usize, obs_size: usize) -> Self {
         ReplayBuffer {
-            capacity: (transitions / horizon).max(1),
-            horizon,
-            obs_size,
-            has_flags: false,
-            len: 0,
-            stored_total: 0,
+            meta: BufferMeta { capacity: (transitions / horizon).max(1), horizon, obs_size, has_flags: false, len: 0, stored_total: 0 },
             obs: Vec::new(),
             achieved: Vec::new(),
             goals: Vec::new(),
@@ -204,55 +205,55 @@ impl ReplayBuffer {
     }
 
     pub fn capacity_episodes(&self) -> usize {
-        self.capacity
+        self.meta.capacity
     }
     pub fn len(&self) -> usize {
-        self.len
+        self.meta.len
     }
     pub fn is_empty(&self) -> bool {
-        self.len == 0
+        self.meta.len == 0
     }
     pub fn transitions(&self) -> usize {
-        self.len * self.horizon
+        self.meta.len * self.meta.horizon
     }
     pub fn stored_total(&self) -> u64 {
-        self.stored_total
+        self.meta.stored_total
     }
 
     /// Stores episodes; once full, each replaces a uniformly chosen stored one.
     pub fn store(&mut self, episodes: &[Episode], rng: &mut Rng) {
         for ep in episodes {
-            assert_eq!(ep.actions.len(), self.horizon * 4, "episode length differs from the buffer's horizon");
-            assert_eq!(ep.obs.len(), (self.horizon + 1) * self.obs_size, "observation size differs from the buffer's");
-            if self.stored_total == 0 {
-                self.has_flags = ep.activated.is_some();
+            assert_eq!(ep.actions.len(), self.meta.horizon * 4, "episode length differs from the buffer's horizon");
+            assert_eq!(ep.obs.len(), (self.meta.horizon + 1) * self.meta.obs_size, "observation size differs from the buffer's");
+            if self.meta.stored_total == 0 {
+                self.meta.has_flags = ep.activated.is_some();
             }
-            assert_eq!(ep.activated.is_some(), self.has_flags, "activation flags present in some episodes only");
-            let slot = if self.len < self.capacity {
-                self.len += 1;
+            assert_eq!(ep.activated.is_some(), self.meta.has_flags, "activation flags present in some episodes only");
+            let slot = if self.meta.len < self.meta.capacity {
+                self.meta.len += 1;
                 self.push_slot();
-                self.len - 1
+                self.meta.len - 1
             } else {
-                rng.below(self.capacity)
+                rng.below(self.meta.capacity)
             };
             self.write_slot(slot, ep);
-            self.stored_total += 1;
+            self.meta.stored_total += 1;
         }
     }
 
     fn push_slot(&mut self) {
-        let (h, o) = (self.horizon, self.obs_size);
+        let (h, o) = (self.meta.horizon, self.meta.obs_size);
         self.obs.resize(self.obs.len() + (h + 1) * o, 0.0);
         self.achieved.resize(self.achieved.len() + (h + 1) * GOAL_SIZE, 0.0);
         self.goals.resize(self.goals.len() + GOAL_SIZE, 0.0);
         self.actions.resize(self.actions.len() + h * 4, 0.0);
-        if self.has_flags {
+        if self.meta.has_flags {
             self.flags.resize(self.flags.len() + h + 1, false);
         }
     }
 
     fn write_slot(&mut self, slot: usize, ep: &Episode) {
-        let (h, o) = (self.horizon, self.obs_size);
+        let (h, o) = (self.meta.horizon, self.meta.obs_size);
         self.obs[slot * (h + 1) * o..(slot + 1) * (h + 1) * o].copy_from_slice(&ep.obs);
         self.achieved[slot * (h + 1) * GOAL_SIZE..(slot + 1) * (h + 1) * GOAL_SIZE].copy_from_slice(&ep.achieved);
         self.goals[slot * GOAL_SIZE..(slot + 1) * GOAL_SIZE].copy_from_slice(&ep.goal);
@@ -263,16 +264,6 @@ impl ReplayBuffer {
     }
 }
 
-/// The buffer's sizes and counters (its arrays travel separately, in binary).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct BufferMeta {
-    capacity: usize,
-    horizon: usize,
-    obs_size: usize,
-    has_flags: bool,
-    len: usize,
-    stored_total: u64,
-}
 
 impl ReplayBuffer {
     /// Adds the buffer's arrays to a checkpoint and returns its metadata.
@@ -282,18 +273,13 @@ impl ReplayBuffer {
         checkpoint.push("replay.goals", Array::F64(self.goals.clone()));
         checkpoint.push("replay.actions", Array::F32(self.actions.clone()));
         checkpoint.push("replay.flags", Array::Bool(self.flags.clone()));
-        BufferMeta { capacity: self.capacity, horizon: self.horizon, obs_size: self.obs_size, has_flags: self.has_flags, len: self.len, stored_total: self.stored_total }
+        self.meta
     }
 
     /// Rebuilds a buffer saved by `save_into`, checking every array's length.
     pub fn load_from(meta: BufferMeta, checkpoint: &Checkpoint, path: &Path) -> crate::error::Result<Self> {
         let buffer = ReplayBuffer {
-            capacity: meta.capacity,
-            horizon: meta.horizon,
-            obs_size: meta.obs_size,
-            has_flags: meta.has_flags,
-            len: meta.len,
-            stored_total: meta.stored_total,
+            meta,
             obs: checkpoint.f32(path, "replay.obs")?.to_vec(),
             achieved: checkpoint.f64(path, "replay.achieved")?.to_vec(),
             goals: checkpoint.f64(path, "replay.goals")?.to_vec(),
@@ -316,30 +302,30 @@ impl ReplayBuffer {
 
 impl EpisodeStore for ReplayBuffer {
     fn episode_count(&self) -> usize {
-        self.len
+        self.meta.len
     }
     fn horizon(&self) -> usize {
-        self.horizon
+        self.meta.horizon
     }
     fn obs_size(&self) -> usize {
-        self.obs_size
+        self.meta.obs_size
     }
     fn obs(&self, e: usize, t: usize) -> &[f32] {
-        let start = (e * (self.horizon + 1) + t) * self.obs_size;
-        &self.obs[start..start + self.obs_size]
+        let start = (e * (self.meta.horizon + 1) + t) * self.meta.obs_size;
+        &self.obs[start..start + self.meta.obs_size]
     }
     fn achieved(&self, e: usize, t: usize) -> [f64; GOAL_SIZE] {
-        let s = (e * (self.horizon + 1) + t) * GOAL_SIZE;
+        let s = (e * (self.meta.horizon + 1) + t) * GOAL_SIZE;
         [self.achieved[s], self.achieved[s + 1], self.achieved[s + 2]]
     }
     fn goal(&self, e: usize) -> [f64; GOAL_SIZE] {
         [self.goals[e * GOAL_SIZE], self.goals[e * GOAL_SIZE + 1], self.goals[e * GOAL_SIZE + 2]]
     }
     fn action(&self, e: usize, t: usize) -> &[f32] {
-        let s = (e * self.horizon + t) * 4;
+        let s = (e * self.meta.horizon + t) * 4;
         &self.actions[s..s + 4]
     }
     fn activated(&self, e: usize, t: usize) -> Option<bool> {
-        self.has_flags.then(|| self.flags[e * (self.horizon + 1) + t])
+        self.meta.has_flags.then(|| self.flags[e * (self.meta.horizon + 1) + t])
     }
 }
