@@ -138,6 +138,9 @@ impl<E: GoalEnv> Trainer<E> {
     pub fn agent(&self) -> &Ddpg {
         &self.agent
     }
+    pub fn agent_mut(&mut self) -> &mut Ddpg {
+        &mut self.agent
+    }
     pub fn buffer(&self) -> &ReplayBuffer {
         &self.buffer
     }

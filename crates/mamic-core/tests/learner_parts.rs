@@ -144,3 +144,22 @@ fn same_seed_same_metrics_and_resume_equals_uninterrupted() {
     }
     assert_eq!(without_wall_clock(&resumed.progress().metrics), straight);
 }
+
+#[test]
+fn a_non_finite_loss_stops_training_and_keeps_the_last_good_checkpoint() {
+    let dir = tempdir("nonfinite");
+    let run_dir = mamic_core::run::RunDir::create(&dir).unwrap();
+    let mut config = point_mass_config(Algo::Her, 9);
+    config.schedule.epochs = 3;
+    config.schedule.cycles_per_epoch = 2;
+    let mut trainer = Trainer::new(config, point_mass_envs(2)).unwrap();
+    trainer.train_epoch(&mut |_| {}).unwrap();
+    trainer.checkpoint(CheckpointKind::Latest).save(&run_dir.file(mamic_core::run::LATEST_CHECKPOINT)).unwrap();
+    let good = std::fs::read(run_dir.file(mamic_core::run::LATEST_CHECKPOINT)).unwrap();
+    // Poison the critic: every parameter NaN, so the next loss is NaN.
+    let poisoned = vec![f32::NAN; trainer.agent().critic.to_vec().len()];
+    trainer.agent_mut().critic.load(&poisoned);
+    let err = mamic_core::run::train(&mut trainer, &run_dir, &mut |_| {}).unwrap_err().to_string();
+    assert!(err.contains("not finite") && err.contains("epoch 2") && err.contains("last good checkpoint"), "{err}");
+    assert_eq!(std::fs::read(run_dir.file(mamic_core::run::LATEST_CHECKPOINT)).unwrap(), good, "the checkpoint of epoch 1 is untouched");
+}
