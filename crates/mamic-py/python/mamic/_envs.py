@@ -148,5 +148,10 @@ class MamicVectorEnv(VectorEnv):
         return {"observation": o, "achieved_goal": a, "desired_goal": d}, reward, terminated, truncated, info
 
     def compute_reward(self, achieved_goal, desired_goal, info):
-        flags = info.get("receptor_activated") if (self._has_receptor and isinstance(info, dict)) else _flags(info) if self._has_receptor else None
+        if not self._has_receptor:
+            flags = None
+        elif isinstance(info, dict):  # the vector env's own info: arrays per key
+            flags = info.get("receptor_activated")
+        else:
+            flags = _flags(info)
         return _mamic.compute_reward(self.scene, achieved_goal, desired_goal, flags)

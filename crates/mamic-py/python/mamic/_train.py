@@ -55,8 +55,10 @@ def train(scene, algo="her", epochs=None, seed=None, workers=None, config=None, 
 
     ``config``: a TOML file path; ``overrides``: {"section.field": value} (``--set``).
     Raises RuntimeError with the trainer's message when it fails."""
-    args = [_binary(), "train", scene, "--algo", algo]
-    for flag, value in (("--epochs", epochs), ("--seed", seed), ("--workers", workers), ("--config", config), ("--out", out)):
+    # Always name the run directory, so that the metrics are read from where they were written.
+    run_dir = Path(out) if out is not None else Path("runs") / f"{scene}-{algo}-seed{seed or 0}"
+    args = [_binary(), "train", scene, "--algo", algo, "--out", str(run_dir)]
+    for flag, value in (("--epochs", epochs), ("--seed", seed), ("--workers", workers), ("--config", config)):
         if value is not None:
             args += [flag, str(value)]
     for key, value in (overrides or {}).items():
@@ -65,7 +67,6 @@ def train(scene, algo="her", epochs=None, seed=None, workers=None, config=None, 
     if result.returncode != 0:
         message = (result.stderr or "").strip().splitlines()
         raise RuntimeError(message[-1] if message else f"mamic train exited with {result.returncode}")
-    run_dir = Path(out) if out is not None else Path("runs") / f"{scene}-{algo}-seed{seed or 0}"
     return read_metrics(run_dir)
 
 
