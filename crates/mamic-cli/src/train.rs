@@ -36,8 +36,9 @@ pub struct TrainArgs {
     /// Run directory (default: runs/<scene>-<algo>-seed<S>).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Continue the run in this directory from its latest checkpoint.
-    #[arg(long, conflicts_with_all = ["scene", "algo", "seed", "workers", "config", "set", "out", "device"])]
+    /// Continue the run in this directory from its latest checkpoint, with its own config
+    /// (to the epoch count it was started with).
+    #[arg(long, conflicts_with_all = ["scene", "algo", "epochs", "seed", "workers", "config", "set", "out", "device"])]
     resume: Option<PathBuf>,
 }
 
