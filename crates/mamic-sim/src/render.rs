@@ -35,10 +35,9 @@
 //! the dither pattern is stable across frames, and quantising costs almost nothing.
 
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::BufWriter;
 use std::ops::{Add, Mul, Neg, Sub};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::OnceLock;
 
 use crate::snapshot::{SceneSnapshot, ShapeInstance, ShapeKind};
@@ -1661,43 +1660,23 @@ fn check_size(path: &Path, options: &RenderOptions) -> Result<(), RenderError> {
 }
 
 /// Writes a file through `write`, so that `path` either keeps its old contents or gets the
-/// complete new ones, never half a picture: the bytes go to a temporary file in the same
-/// directory (so the rename cannot cross file systems), which is then renamed over `path`.
+/// complete new ones, never half a picture (`crate::atomic`), keeping `write`'s own error.
 fn write_atomically(
     path: &Path,
     write: impl FnOnce(&mut BufWriter<File>) -> Result<(), RenderError>,
 ) -> Result<(), RenderError> {
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let io_error = |source| RenderError::Io {
-        path: path.into(),
-        source,
-    };
-    let Some(file_name) = path.file_name() else {
-        return Err(io_error(std::io::Error::new(
-            std::io::ErrorKind::InvalidInput,
-            "not a file path",
-        )));
-    };
-    let temp_name = format!(
-        ".{}.{}-{}.tmp",
-        file_name.to_string_lossy(),
-        std::process::id(),
-        COUNTER.fetch_add(1, Ordering::Relaxed)
-    );
-    let temp = path.with_file_name(temp_name);
-
-    let result = (|| {
-        let mut out = BufWriter::new(File::create(&temp).map_err(io_error)?);
-        write(&mut out)?;
-        out.flush().map_err(io_error)?;
-        out.get_ref().sync_all().map_err(io_error)?;
-        drop(out);
-        std::fs::rename(&temp, path).map_err(io_error)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&temp); // best effort; the original error is what matters
+    let mut failure = None;
+    let result = crate::atomic::write_atomically(path, |out| {
+        write(out).map_err(|e| {
+            failure = Some(e);
+            std::io::Error::other("rendering failed")
+        })
+    });
+    match (result, failure) {
+        (_, Some(e)) => Err(e),
+        (Err(source), None) => Err(RenderError::Io { path: path.into(), source }),
+        (Ok(()), None) => Ok(()),
     }
-    result
 }
 
 // =====================================================================================
