@@ -42,15 +42,7 @@ enum Command {
     /// Draw a frame (.png) or an animated episode (.gif), headless.
     Render {
         #[command(flatten)]
-        scene: SceneArgs,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Act with the scripted expert (default: random actions).
-        #[arg(long)]
-        expert: bool,
-        /// Output file: .png (the first frame) or .gif (the whole episode).
-        #[arg(short, long)]
-        out: PathBuf,
+        episode: EpisodeArgs,
         #[arg(long, default_value_t = 640)]
         width: u32,
         #[arg(long, default_value_t = 480)]
@@ -59,14 +51,7 @@ enum Command {
     /// Record an episode for Foxglove's 3-D panel (MCAP, foxglove.SceneUpdate + FrameTransforms).
     Record {
         #[command(flatten)]
-        scene: SceneArgs,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Act with the scripted expert (default: random actions).
-        #[arg(long)]
-        expert: bool,
-        #[arg(short, long)]
-        out: PathBuf,
+        episode: EpisodeArgs,
     },
     /// Train a policy (DDPG + HER by default) and write a run directory.
     Train(train::TrainArgs),
@@ -114,6 +99,21 @@ struct SceneArgs {
     air_goals: String,
 }
 
+/// One episode of a scene, acted by the expert or at random, written to a file.
+#[derive(Args, Clone)]
+struct EpisodeArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Act with the scripted expert (default: random actions).
+    #[arg(long)]
+    expert: bool,
+    /// Output file (render: .png for the first frame, .gif for the whole episode; record: .mcap).
+    #[arg(short, long)]
+    out: PathBuf,
+}
+
 impl SceneArgs {
     fn config(&self) -> Result<SceneConfig> {
         Ok(SceneConfig::from_name(&self.scene)?.with_air_goals(AirGoals::from_name(&self.air_goals)?))
@@ -139,11 +139,11 @@ pub fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Demo { scene, episodes, seed, out } => demo(&scene.config()?, episodes, seed, &out),
-        Command::Render { scene, seed, expert, out, width, height } => {
+        Command::Render { episode: e, width, height } => {
             let options = RenderOptions { width, height, ..RenderOptions::default() };
-            render(&scene.config()?, seed, expert, &out, &options)
+            render(&e.scene.config()?, e.seed, e.expert, &e.out, &options)
         }
-        Command::Record { scene, seed, expert, out } => record(&scene.config()?, seed, expert, &out),
+        Command::Record { episode: e } => record(&e.scene.config()?, e.seed, e.expert, &e.out),
         Command::Bench { what: BenchWhat::Sim { scene, seconds, repeats, threads } } => {
             let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
             bench::sim(&scene.config()?, seconds, repeats, threads)
