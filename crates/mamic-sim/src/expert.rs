@@ -138,6 +138,35 @@ fn push_directions(obj: V3, goal_dir: [f64; 2], yaw: f64) -> ([f64; 2], [f64; 2]
     (goal_dir, goal_dir)
 }
 
+/// Where to push the object next: the goal, when the arm can stand behind the object
+/// for that; otherwise (an object near the arm's far reach with its goal back towards
+/// the robot) a staging point along the reach's edge and inwards, reached by dragging
+/// the object sideways, from which the goal can be pushed to. The staging point moves
+/// with the object, so this is a feedback law: it turns into the goal as soon as the
+/// object is far enough in. Returns the direction and the point aimed at.
+fn push_aim(obj: V3, goal: V3, goal_dir: [f64; 2], yaw: f64) -> ([f64; 2], [f64; 2]) {
+    /// How far inside the reach the object must come: the standing distance and a margin.
+    const INSIDE: f64 = 0.06;
+    let s = push_standoff(goal_dir, yaw);
+    let to_center = [PUSH_REACH_CENTER[0] - obj[0], PUSH_REACH_CENTER[1] - obj[1]];
+    let from_center = to_center[0].hypot(to_center[1]);
+    let depth = from_center - (PUSH_REACH_RADIUS - INSIDE);
+    if reachable([obj[0] - goal_dir[0] * s, obj[1] - goal_dir[1] * s]) || depth <= 0.0 {
+        return (goal_dir, [goal[0], goal[1]]);
+    }
+    let inward = [to_center[0] / from_center, to_center[1] / from_center];
+    let mut tangent = [-inward[1], inward[0]];
+    if tangent[0] * goal_dir[0] + tangent[1] * goal_dir[1] < 0.0 {
+        tangent = [-tangent[0], -tangent[1]];
+    }
+    // Dragged at most MAX_DRAG_ANGLE off the sideways push; aim a little inside that.
+    let angle = 0.8 * MAX_DRAG_ANGLE;
+    let (sin, cos) = angle.sin_cos();
+    let dir = [cos * tangent[0] + sin * inward[0], cos * tangent[1] + sin * inward[1]];
+    let length = depth / sin + 0.02;
+    (dir, [obj[0] + dir[0] * length, obj[1] + dir[1] * length])
+}
+
 impl Expert for PushExpert {
     fn act(&mut self, obs: &GoalObs) -> [f64; 4] {
         let o = &obs.observation;
@@ -148,12 +177,13 @@ impl Expert for PushExpert {
         let to_goal = [goal[0] - obj[0], goal[1] - obj[1]];
         let dist = to_goal[0].hypot(to_goal[1]);
         let low = obj[2] - 0.01;
-        let high = obj[2] + 0.07;
+        let high = obj[2] + 0.06;
         if dist < 0.01 {
             return toward(grip, [grip[0], grip[1], high], -1.0);
         }
         let goal_dir = [to_goal[0] / dist, to_goal[1] / dist];
-        let (dir, motion) = push_directions(obj, goal_dir, yaw);
+        let (aim_dir, aim) = push_aim(obj, goal, goal_dir, yaw);
+        let (dir, motion) = push_directions(obj, aim_dir, yaw);
         let standoff = push_standoff(dir, yaw);
         let behind = [obj[0] - dir[0] * standoff, obj[1] - dir[1] * standoff, low];
         // Lateral offset of the grip point from the push line, and how far behind it is.
@@ -177,7 +207,7 @@ impl Expert for PushExpert {
         if in_line {
             // Push: aim past the object's centre, towards the point that puts it on the goal.
             let s = standoff - 0.01;
-            let push_to = [goal[0] - dir[0] * s, goal[1] - dir[1] * s, low];
+            let push_to = [aim[0] - dir[0] * s, aim[1] - dir[1] * s, low];
             let lat_fix = [obj[0] - dir[0] * (-along), obj[1] - dir[1] * (-along)];
             let mut a = toward(grip, push_to, -1.0);
             a[0] = (a[0] + (lat_fix[0] - grip[0]) * GAIN).clamp(-1.0, 1.0);

@@ -39,9 +39,35 @@ impl Default for IkSettings {
     }
 }
 
+/// Position error (m) above which a solve is retried without the pull to the rest posture.
+const RETRY_WITHOUT_REST: f64 = 1e-3;
+
 /// Moves `q` so that the gripper link reaches `target` (position and orientation).
 /// Returns the remaining position error in metres.
+///
+/// Near a joint limit the pull towards the rest posture can hold the solution at the
+/// limit short of the target (high above the table close to the robot, the shoulder
+/// lift stops at 70 degrees up and the elbow cannot swing out); the arm's links then
+/// sit centimetres away from the gripper and hit what it holds. So a solve that stays
+/// short of the target is continued without the pull, which finds the other
+/// posture (upper arm rolled sideways) where one exists.
 pub fn solve(
+    arm: &ArmModel,
+    base: &Isometry3<f64>,
+    target: &Isometry3<f64>,
+    q: &mut [f64],
+    rest: &[f64],
+    settings: &IkSettings,
+) -> f64 {
+    let err = solve_pulled(arm, base, target, q, rest, settings);
+    if err > RETRY_WITHOUT_REST && settings.rest_gain > 0.0 {
+        return solve_pulled(arm, base, target, q, rest, &IkSettings { rest_gain: 0.0, ..*settings });
+    }
+    err
+}
+
+/// Damped least squares with the null-space pull of `settings.rest_gain`.
+fn solve_pulled(
     arm: &ArmModel,
     base: &Isometry3<f64>,
     target: &Isometry3<f64>,
@@ -93,4 +119,34 @@ fn orientation_error(current: &UnitQuaternion<f64>, target: &UnitQuaternion<f64>
         e += rc.column(k).cross(&rt.column(k));
     }
     e * 0.5
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::{FetchEnv, GoalEnv};
+    use crate::scene::{SceneConfig, SceneKind};
+
+    /// High above the table close to the robot (where the receptor expert lifts its
+    /// block), the rest-posture pull alone stops short at the shoulder lift's limit;
+    /// the retry without it reaches the target.
+    #[test]
+    fn reaches_high_targets_that_the_rest_posture_pull_stops_short_of() {
+        let mut env = FetchEnv::new(SceneConfig::new(SceneKind::PickAndPlace));
+        env.reset(Some(0));
+        let (arm, base) = (ArmModel::fetch(), *env.world().base());
+        let rest = env.world().joint_angles().to_vec();
+        let target = Isometry3::from_parts(Translation3::new(1.216, 0.834, 0.756), crate::world::gripper_rotation());
+        // As many iterations as a reset's solve gets (steps warm-start 30 at a time).
+        let settings = IkSettings { max_iterations: 300, ..IkSettings::default() };
+        let mut pulled = rest.clone();
+        let short = solve_pulled(&arm, &base, &target, &mut pulled, &rest, &settings);
+        assert!(short > 0.01, "the pulled solve alone was expected to stop short, got {short}");
+        let mut q = rest.clone();
+        let err = solve(&arm, &base, &target, &mut q, &rest, &settings);
+        assert!(err < 1e-4, "position error {err} m");
+        for (joint, angle) in arm.chain.iter().zip(&q) {
+            assert!((joint.lower..=joint.upper).contains(angle), "joint {} at {angle}", joint.link_name);
+        }
+    }
 }
