@@ -105,7 +105,7 @@ pub fn learner(args: LearnerArgs) -> Result<()> {
         100.0 * u.update_gflops / u.matmul_gflops
     );
     config.schedule.updates_per_cycle = 40 * args.workers;
-    let envs = VecEnv::new(&config.scene_config(), args.workers, args.workers);
+    let envs = mamic_core::run::scene_envs(&config);
     let t = mamic_core::bench::measure_training(config, envs, args.cycles)?;
     println!(
         "training {} ({} worker(s), 40 updates per 100 env steps): {:.1} env steps/s, {:.1} updates/s ({} steps, {} updates in {:.1} s)",

@@ -69,7 +69,7 @@ impl<E: GoalEnv> RolloutWorkers<E> {
         let n = self.envs.len();
         assert_eq!(seeds.len(), n, "one seed per environment");
         let obs_size = self.observation_size();
-        let starts: Vec<_> = self.envs.envs_mut().iter_mut().zip(seeds).map(|(e, &s)| e.reset(Some(s))).collect();
+        let starts = self.envs.reset_each(&seeds.iter().map(|&s| Some(s)).collect::<Vec<_>>());
         let behaviour: Vec<[f64; GOAL_SIZE]> = starts.iter().map(|s| goals.choose(s, rng)).collect();
         let goal_rows: Vec<f64> = behaviour.iter().flatten().copied().collect();
         let mut episodes: Vec<Episode> = starts

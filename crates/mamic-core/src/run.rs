@@ -107,8 +107,11 @@ pub fn checkpoint_path(target: &Path) -> Result<PathBuf> {
     Ok(target.to_path_buf())
 }
 
-/// Builds `n` environments of the config's scene.
+/// Builds the rollout workers' environments of the config's scene, stepped on at most
+/// one thread per core (more threads than cores only take turns). Env results do not
+/// depend on the thread count.
 pub fn scene_envs(config: &TrainConfig) -> VecEnv {
     let workers = config.worker_count();
-    VecEnv::new(&config.scene_config(), workers, workers)
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    VecEnv::new(&config.scene_config(), workers, workers.min(cores))
 }

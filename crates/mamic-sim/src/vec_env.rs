@@ -3,15 +3,34 @@
 //! Each environment is seeded from one seed (`derive_seed(seed, i)`), so a vectorised
 //! run is reproducible whatever the thread count: each env's trajectory depends only
 //! on its own seed and actions.
+//!
+//! The threads are a persistent pool (rayon) owned by the vectorised env: a step hands
+//! each thread one contiguous chunk of envs. Spawning threads for every step, as this
+//! did before, cost tens of microseconds per thread per step, a tenth of a step's work.
 use crate::env::{FetchEnv, GoalEnv, GoalObs, RewardInfo, Step};
-use crate::error::Result;
+use crate::error::{Result, SimError};
 use crate::rng::derive_seed;
 use crate::scene::SceneConfig;
+use rayon::prelude::*;
 
 /// Any goal env can be vectorised; the Fetch-like env is the default.
 pub struct VecEnv<E: GoalEnv = FetchEnv> {
     envs: Vec<E>,
-    threads: usize,
+    /// None when everything runs on the caller's thread.
+    pool: Option<rayon::ThreadPool>,
+}
+
+/// A pool of `threads` threads for `n` envs, or None when one thread would do.
+fn pool_for(n: usize, threads: usize) -> Option<rayon::ThreadPool> {
+    let threads = threads.min(n);
+    if threads <= 1 {
+        return None;
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("mamic-env-{i}"))
+        .build()
+        .ok()
 }
 
 impl VecEnv<FetchEnv> {
@@ -19,7 +38,7 @@ impl VecEnv<FetchEnv> {
     pub fn new(config: &SceneConfig, n: usize, threads: usize) -> Self {
         let arm = std::sync::Arc::new(crate::arm_model::ArmModel::fetch());
         let envs = (0..n).map(|_| FetchEnv::with_arm(config.clone(), arm.clone())).collect();
-        VecEnv { envs, threads: threads.max(1) }
+        VecEnv { pool: pool_for(n, threads), envs }
     }
 }
 
@@ -27,9 +46,9 @@ impl<E: GoalEnv> VecEnv<E> {
     /// Vectorises given environments (at least one), stepped on `threads` threads.
     pub fn from_envs(envs: Vec<E>, threads: usize) -> Result<Self> {
         if envs.is_empty() {
-            return Err(crate::error::SimError::Invalid("a vectorised env needs at least one environment".into()));
+            return Err(SimError::Invalid("a vectorised env needs at least one environment".into()));
         }
-        Ok(VecEnv { envs, threads: threads.max(1) })
+        Ok(VecEnv { pool: pool_for(envs.len(), threads), envs })
     }
 
     pub fn observation_size(&self) -> usize {
@@ -53,35 +72,52 @@ impl<E: GoalEnv> VecEnv<E> {
     pub fn envs_mut(&mut self) -> &mut [E] {
         &mut self.envs
     }
+    /// Threads the envs are stepped on.
+    pub fn threads(&self) -> usize {
+        self.pool.as_ref().map_or(1, |p| p.current_num_threads())
+    }
+
+    /// Applies `f` to every env and its input, on the pool's threads (one contiguous
+    /// chunk per thread); results in env order.
+    fn map_envs<I: Sync, T: Send>(&mut self, inputs: &[I], f: impl Fn(&mut E, &I) -> T + Sync) -> Vec<T> {
+        let Some(pool) = &self.pool else {
+            return self.envs.iter_mut().zip(inputs).map(|(e, x)| f(e, x)).collect();
+        };
+        let chunk = self.envs.len().div_ceil(pool.current_num_threads());
+        pool.install(|| {
+            self.envs
+                .par_chunks_mut(chunk)
+                .zip(inputs.par_chunks(chunk))
+                .flat_map_iter(|(envs, xs)| envs.iter_mut().zip(xs).map(|(e, x)| f(e, x)).collect::<Vec<_>>())
+                .collect()
+        })
+    }
 
     /// Resets every env; with Some(seed), env i is reseeded with `derive_seed(seed, i)`.
     pub fn reset(&mut self, seed: Option<u64>) -> Vec<GoalObs> {
-        self.envs.iter_mut().enumerate().map(|(i, e)| e.reset(seed.map(|s| derive_seed(s, i as u64)))).collect()
+        let seeds: Vec<Option<u64>> = (0..self.envs.len()).map(|i| seed.map(|s| derive_seed(s, i as u64))).collect();
+        self.reset_each(&seeds)
+    }
+
+    /// Resets env i with `seeds[i]` (None: continue its own generator), on the threads:
+    /// a reset rebuilds the env's physics world, the dearest part of an episode after
+    /// its steps.
+    pub fn reset_each(&mut self, seeds: &[Option<u64>]) -> Vec<GoalObs> {
+        assert_eq!(seeds.len(), self.envs.len(), "one seed per environment");
+        self.map_envs(seeds, |e, &seed| e.reset(seed))
     }
 
     /// Steps env i with `actions[i]`. Envs that truncate are not reset automatically:
     /// call `reset_one` (gymnasium's autoreset is a front end's choice).
     pub fn step(&mut self, actions: &[[f64; 4]]) -> Result<Vec<Step>> {
         if actions.len() != self.envs.len() {
-            return Err(crate::error::SimError::Invalid(format!(
+            return Err(SimError::Invalid(format!(
                 "got {} actions for {} environments",
                 actions.len(),
                 self.envs.len()
             )));
         }
-        let chunk = self.envs.len().div_ceil(self.threads).max(1);
-        if self.threads == 1 || self.envs.len() == 1 {
-            return self.envs.iter_mut().zip(actions).map(|(e, a)| e.step(a)).collect();
-        }
-        std::thread::scope(|scope| {
-            let handles: Vec<_> = self
-                .envs
-                .chunks_mut(chunk)
-                .zip(actions.chunks(chunk))
-                .map(|(envs, acts)| scope.spawn(move || envs.iter_mut().zip(acts).map(|(e, a)| e.step(a)).collect::<Vec<_>>()))
-                .collect();
-            handles.into_iter().flat_map(|h| h.join().expect("env thread panicked")).collect()
-        })
+        self.map_envs(actions, |e, a| e.step(a)).into_iter().collect()
     }
 
     pub fn reset_one(&mut self, index: usize, seed: Option<u64>) -> GoalObs {

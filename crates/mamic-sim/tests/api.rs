@@ -154,7 +154,21 @@ fn vec_env_is_the_same_on_any_thread_count() {
     };
     let one = run(1);
     assert_eq!(one, run(2));
+    assert_eq!(one, run(3));
     assert_eq!(one, run(4));
+    // More threads than envs: one per env.
+    assert_eq!(VecEnv::new(&config, 4, 8).threads(), 4);
+    assert_eq!(VecEnv::new(&config, 4, 1).threads(), 1);
+    // Resetting each env with its own seed on the threads = resetting them one by one.
+    let seeds = [Some(7), None, Some(9), Some(7)];
+    let mut v = VecEnv::new(&config, 4, 2);
+    v.reset(Some(3));
+    let each = v.reset_each(&seeds);
+    let mut w = VecEnv::new(&config, 4, 1);
+    w.reset(Some(3));
+    let by_one: Vec<_> = seeds.iter().enumerate().map(|(i, &s)| w.reset_one(i, s)).collect();
+    assert_eq!(each, by_one);
+    assert_eq!(each[0], each[3]);
     // Env i is seeded with derive_seed(seed, i).
     let mut single = FetchEnv::new(config.clone());
     assert_eq!(single.reset(Some(derive_seed(3, 2))), one[0][2]);
