@@ -2,6 +2,7 @@
 //! (observation, goal), critic also on the action; critic targets from the target
 //! networks, clipped to [-1/(1-gamma), 0]; actor loss -Q + action_l2 * mean(pi^2); both
 //! gradients from the same (pre-update) networks; targets move by Polyak once per cycle.
+//! Gradients are computed by hand (`nets::Mlp::backward`), not by autograd.
 use crate::adam::Adam;
 use crate::config::{DdpgConfig, MatmulPrecision, NormalizerConfig};
 use crate::nets::Mlp;
@@ -47,8 +48,6 @@ impl Ddpg {
         let critic = mlp(rng, input + ACTION_SIZE, 1);
         let mut actor_target = mlp(rng, input, ACTION_SIZE);
         let mut critic_target = mlp(rng, input + ACTION_SIZE, 1);
-        actor_target.set_trainable(false);
-        critic_target.set_trainable(false);
         actor_target.copy_from(&actor);
         critic_target.copy_from(&critic);
         Ddpg {
@@ -147,9 +146,24 @@ impl Ddpg {
         crate::nets::tensor_to_vec(&self.critic_targets(&next_inputs, &rewards))
     }
 
-    /// One critic and one actor step on a batch.
+    /// One critic and one actor step on a batch, both from the same (pre-update)
+    /// networks. Gradients by hand (see `nets`): critic loss mean((y - Q)^2); actor loss
+    /// -mean(Q(o, g, pi)) + action_l2 mean((pi / max_u)^2), through the critic's input.
     pub fn update(&mut self, batch: &TransitionBatch) -> UpdateStats {
         let _ftz = crate::nets::FlushDenormals::new();
+        tch::no_grad(|| {
+            let (critic_grad, actor_grad, stats) = self.gradients(batch);
+            let mut critic_params = self.critic.params().shallow_clone();
+            self.critic_optimizer.step(&mut critic_params, &critic_grad);
+            let mut actor_params = self.actor.params().shallow_clone();
+            self.actor_optimizer.step(&mut actor_params, &actor_grad);
+            stats
+        })
+    }
+
+    /// The critic's and the actor's loss gradients on a batch (flat, like their
+    /// parameters), and the losses.
+    fn gradients(&self, batch: &TransitionBatch) -> (Tensor, Tensor, UpdateStats) {
         let rows = batch.len() as i64;
         let inputs = self.inputs(&batch.obs, &batch.goals, None);
         let next_inputs = self.inputs(&batch.next_obs, &batch.goals, None);
@@ -157,30 +171,30 @@ impl Ddpg {
         let rewards = Tensor::from_slice(&batch.rewards).to_kind(Kind::Float).view([rows, 1]).to_device(self.device);
 
         let targets = self.critic_targets(&next_inputs, &rewards);
-        let q = self.critic.forward(&Tensor::cat(&[&inputs, &(actions / MAX_U)], 1));
-        let critic_loss = (&targets - &q).square().mean(Kind::Float);
-        critic_loss.backward();
+        let (q, critic_tape) = self.critic.forward_taped(&Tensor::cat(&[&inputs, &(actions / MAX_U)], 1));
+        let error = &q - &targets;
+        let critic_loss = error.square().mean(Kind::Float);
+        let mut critic_grad = self.critic.zero_grad();
+        self.critic.backward(&critic_tape, &(&error * (2.0 / rows as f64)), Some(&mut critic_grad), false);
 
-        // The actor's gradient flows through the critic, whose parameters are frozen for
-        // this pass so that it neither spends time on nor disturbs the critic's gradient.
-        self.critic.set_trainable(false);
-        let pi = Self::policy(&self.actor, &inputs);
-        let q_pi = self.critic.forward(&Tensor::cat(&[&inputs, &(&pi / MAX_U)], 1));
-        let actor_loss = -q_pi.mean(Kind::Float) + (&pi / MAX_U).square().mean(Kind::Float) * self.config.action_l2;
-        actor_loss.backward();
-        self.critic.set_trainable(true);
+        let (pre_tanh, actor_tape) = self.actor.forward_taped(&inputs);
+        let u = pre_tanh.tanh(); // pi / max_u
+        let (q_pi, q_pi_tape) = self.critic.forward_taped(&Tensor::cat(&[&inputs, &u], 1));
+        let actor_loss = -q_pi.mean(Kind::Float) + u.square().mean(Kind::Float) * self.config.action_l2;
+        let d_q_pi = Tensor::full([rows, 1], -1.0 / rows as f64, (Kind::Float, self.device));
+        let d_critic_input = self.critic.backward(&q_pi_tape, &d_q_pi, None, true).expect("input gradient asked for");
+        let input_width = d_critic_input.size()[1] - ACTION_SIZE as i64;
+        let d_u = d_critic_input.narrow(1, input_width, ACTION_SIZE as i64)
+            + &u * (2.0 * self.config.action_l2 / (rows * ACTION_SIZE as i64) as f64);
+        let mut actor_grad = self.actor.zero_grad();
+        self.actor.backward(&actor_tape, &Tensor::tanh_backward(&d_u, &u), Some(&mut actor_grad), false);
 
-        let critic_grad = self.critic.take_flat_grad();
-        let mut critic_params = self.critic.params().shallow_clone();
-        self.critic_optimizer.step(&mut critic_params, &critic_grad);
-        let actor_grad = self.actor.take_flat_grad();
-        let mut actor_params = self.actor.params().shallow_clone();
-        self.actor_optimizer.step(&mut actor_params, &actor_grad);
-        UpdateStats {
+        let stats = UpdateStats {
             critic_loss: f64::try_from(&critic_loss).unwrap_or(f64::NAN),
             actor_loss: f64::try_from(&actor_loss).unwrap_or(f64::NAN),
             mean_q: f64::try_from(&q.mean(Kind::Float)).unwrap_or(f64::NAN),
-        }
+        };
+        (critic_grad, actor_grad, stats)
     }
 
     /// Moves both target networks towards the main ones.
@@ -203,5 +217,109 @@ pub fn explore(action: &mut [f32], noise_eps: f64, random_eps: f64, rng: &mut Rn
         for (a, r) in action.iter_mut().zip(random) {
             *a = r as f32;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::TrainConfig;
+    use crate::replay::{GoalSource, TransitionIndex};
+
+    /// The network's function with autograd flowing into `params` (a reference
+    /// implementation: linear layers on views of the flat parameters).
+    fn autograd_mlp(params: &Tensor, layers: &[(i64, i64)], x: &Tensor) -> Tensor {
+        let mut h = x.shallow_clone();
+        let mut offset = 0;
+        for (l, &(n_in, n_out)) in layers.iter().enumerate() {
+            let w = params.narrow(0, offset, n_in * n_out).view([n_out, n_in]);
+            let b = params.narrow(0, offset + n_in * n_out, n_out);
+            offset += n_in * n_out + n_out;
+            h = h.linear(&w, Some(&b));
+            if l + 1 < layers.len() {
+                h = h.relu();
+            }
+        }
+        h
+    }
+
+    /// max |a - b| <= tolerance * max |b|.
+    fn assert_close(a: &Tensor, b: &Tensor, tolerance: f64, what: &str) {
+        let scale = f64::try_from(b.abs().max()).unwrap();
+        let diff = f64::try_from((a - b).abs().max()).unwrap();
+        assert!(scale > 0.0 && diff <= tolerance * scale, "{what}: max difference {diff} against max {scale}");
+    }
+
+    const OBS_SIZE: usize = 10;
+
+    /// A small agent whose target networks differ from the main ones (as after a few
+    /// updates), and a random batch it has normalised.
+    fn agent_and_batch(config: &TrainConfig) -> (Ddpg, TransitionBatch) {
+        let mut rng = Rng::new(5);
+        let mut agent = Ddpg::new(&config.ddpg, &config.normalizer, OBS_SIZE, &mut rng, Device::Cpu);
+        agent.actor_target.polyak_towards(&Ddpg::new(&config.ddpg, &config.normalizer, OBS_SIZE, &mut rng, Device::Cpu).actor, 0.5);
+        let rows = 64;
+        let mut v = |n: usize, scale: f64| (0..n).map(|_| rng.uniform(-scale, scale)).collect::<Vec<f64>>();
+        let obs_size = OBS_SIZE;
+        let batch = TransitionBatch {
+            obs: v(rows * obs_size, 2.0),
+            next_obs: v(rows * obs_size, 2.0),
+            goals: v(rows * GOAL_SIZE, 1.0),
+            actions: v(rows * ACTION_SIZE, 1.0).into_iter().map(|x| x as f32).collect(),
+            rewards: v(rows, 1.0).into_iter().map(|x| if x > 0.0 { -1.0 } else { 0.0 }).collect(),
+            indices: vec![TransitionIndex { episode: 0, t: 0 }; rows],
+            sources: vec![GoalSource::Behaviour; rows],
+        };
+        agent.update_normalizers(&batch);
+        (agent, batch)
+    }
+
+    fn small_config() -> TrainConfig {
+        let mut config = TrainConfig::default();
+        config.ddpg.hidden_units = 32;
+        config
+    }
+
+    #[test]
+    fn hand_written_gradients_equal_autograd() {
+        let config = small_config();
+        let (agent, batch) = agent_and_batch(&config);
+        let rows = batch.len();
+        let (critic_grad, actor_grad, stats) = agent.gradients(&batch);
+
+        let inputs = agent.inputs(&batch.obs, &batch.goals, None);
+        let next_inputs = agent.inputs(&batch.next_obs, &batch.goals, None);
+        let actions = Tensor::from_slice(&batch.actions).view([rows as i64, ACTION_SIZE as i64]);
+        let rewards = Tensor::from_slice(&batch.rewards).to_kind(Kind::Float).view([rows as i64, 1]);
+        let targets = agent.critic_targets(&next_inputs, &rewards);
+        let critic_params = agent.critic.params().detach().copy().set_requires_grad(true);
+        let q = autograd_mlp(&critic_params, agent.critic.layer_sizes(), &Tensor::cat(&[&inputs, &actions], 1));
+        let critic_loss = (&targets - &q).square().mean(Kind::Float);
+        critic_loss.backward();
+        assert_close(&critic_grad, &critic_params.grad(), 1e-4, "critic gradient");
+        assert!((stats.critic_loss - f64::try_from(&critic_loss).unwrap()).abs() < 1e-5);
+
+        let actor_params = agent.actor.params().detach().copy().set_requires_grad(true);
+        let frozen_critic = agent.critic.params().detach();
+        let pi = autograd_mlp(&actor_params, agent.actor.layer_sizes(), &inputs).tanh();
+        let q_pi = autograd_mlp(&frozen_critic, agent.critic.layer_sizes(), &Tensor::cat(&[&inputs, &pi], 1));
+        let actor_loss = -q_pi.mean(Kind::Float) + pi.square().mean(Kind::Float) * config.ddpg.action_l2;
+        actor_loss.backward();
+        assert_close(&actor_grad, &actor_params.grad(), 1e-4, "actor gradient");
+        assert!((stats.actor_loss - f64::try_from(&actor_loss).unwrap()).abs() < 1e-5);
+    }
+
+    #[test]
+    fn bf16_matmuls_give_nearly_the_float32_gradients() {
+        let config = small_config();
+        let mut bf16 = small_config();
+        bf16.ddpg.matmul_precision = MatmulPrecision::Bf16;
+        let (agent, batch) = agent_and_batch(&config);
+        let (agent_bf16, _) = agent_and_batch(&bf16);
+        let (critic, actor, _) = agent.gradients(&batch);
+        let (critic_bf16, actor_bf16, _) = agent_bf16.gradients(&batch);
+        // bfloat16 keeps 8 bits of mantissa: a few per cent on sums of 32-256 terms.
+        assert_close(&critic_bf16, &critic, 0.05, "critic gradient in bf16");
+        assert_close(&actor_bf16, &actor, 0.05, "actor gradient in bf16");
     }
 }

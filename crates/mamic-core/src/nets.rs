@@ -1,24 +1,36 @@
-//! The actor and critic MLPs, with all parameters of a network in one flat tensor.
+//! The actor and critic MLPs, with all parameters of a network in one flat tensor, and
+//! their gradients computed by hand instead of by autograd.
 //!
 //! One flat tensor per network makes the optimiser step, the Polyak update and a
-//! checkpoint a handful of tensor operations instead of one per layer. Autograd sees
-//! each layer's weight and bias as its own leaf, a detached view sharing the flat
-//! storage: had the forward pass sliced the flat tensor itself, every backward pass
-//! would build and sum one network-sized gradient per slice (measured: 30 % slower). Weights are Xavier-uniform (as the baselines'
+//! checkpoint a handful of tensor operations instead of one per layer; each layer's
+//! weight and bias are views of it. The backward pass is written out (a ReLU MLP's is
+//! three GEMMs and a mask per layer): autograd's graph building and bookkeeping cost as
+//! much as a third of a DDPG update at these sizes, and by hand a pass computes only
+//! what is asked for, e.g. the critic's input gradient without its weight gradients
+//! for the actor's step. Weights are Xavier-uniform (as the baselines'
 //! `tf.contrib.layers.xavier_initializer`), biases zero, drawn from our own generator so
 //! that a seed means the same network whatever libtorch's generator does.
 use mamic_sim::rng::Rng;
 use tch::{Device, Kind, Tensor};
 
 pub struct Mlp {
-    /// All parameters (no autograd history of its own).
+    /// All parameters.
     params: Tensor,
-    /// Per layer: weight [out, in] and bias [out], views of `params`, autograd leaves.
-    leaves: Vec<(Tensor, Tensor)>,
+    /// Per layer: weight [out, in] and bias [out], views of `params`.
+    views: Vec<(Tensor, Tensor)>,
+    /// Per layer: offsets of the weight and of the bias in `params`.
+    offsets: Vec<(i64, i64)>,
     /// (inputs, outputs) of each layer.
     layers: Vec<(i64, i64)>,
     /// The kind the layers compute in (Float, or BFloat16 with float32 parameters).
     compute: Kind,
+}
+
+/// What a forward pass keeps for the backward pass: each layer's input and the weights
+/// it was multiplied with (in the compute kind).
+pub struct Tape {
+    inputs: Vec<Tensor>,
+    weights: Vec<Tensor>,
 }
 
 impl Mlp {
@@ -32,16 +44,17 @@ impl Mlp {
             values.extend(std::iter::repeat_n(0.0f32, n_out as usize));
         }
         let params = Tensor::from_slice(&values).to_device(device);
-        let mut leaves = Vec::with_capacity(layers.len());
+        let mut views = Vec::with_capacity(layers.len());
+        let mut offsets = Vec::with_capacity(layers.len());
         let mut offset = 0i64;
         for &(n_in, n_out) in &layers {
-            let w = params.narrow(0, offset, n_in * n_out).view([n_out, n_in]).detach().set_requires_grad(true);
-            offset += n_in * n_out;
-            let b = params.narrow(0, offset, n_out).detach().set_requires_grad(true);
-            offset += n_out;
-            leaves.push((w, b));
+            let w = params.narrow(0, offset, n_in * n_out).view([n_out, n_in]);
+            let b = params.narrow(0, offset + n_in * n_out, n_out);
+            offsets.push((offset, offset + n_in * n_out));
+            offset += n_in * n_out + n_out;
+            views.push((w, b));
         }
-        Mlp { params, leaves, layers, compute: Kind::Float }
+        Mlp { params, views, offsets, layers, compute: Kind::Float }
     }
 
     /// Computes the layers in bfloat16 (the parameters, their gradients and the output
@@ -56,28 +69,9 @@ impl Mlp {
         &self.params
     }
 
-    /// The gradient accumulated in the layers' leaves, as one flat tensor (zeros where
-    /// no gradient arrived); the leaves' gradients are then reset to zero.
-    pub fn take_flat_grad(&mut self) -> Tensor {
-        let parts: Vec<Tensor> = self
-            .leaves
-            .iter()
-            .flat_map(|(w, b)| [w, b])
-            .map(|t| {
-                let g = t.grad();
-                if g.defined() {
-                    g.view([-1])
-                } else {
-                    Tensor::zeros([t.numel() as i64], (Kind::Float, t.device()))
-                }
-            })
-            .collect();
-        let flat = Tensor::cat(&parts, 0);
-        for (w, b) in &mut self.leaves {
-            w.zero_grad();
-            b.zero_grad();
-        }
-        flat
+    /// A zero tensor the size of the flat parameters, for gradients.
+    pub fn zero_grad(&self) -> Tensor {
+        self.params.zeros_like()
     }
 
     pub fn parameter_count(&self) -> i64 {
@@ -88,21 +82,54 @@ impl Mlp {
         &self.layers
     }
 
-    pub fn forward(&self, x: &Tensor) -> Tensor {
-        let low = self.compute != Kind::Float;
-        let mut h = if low { x.to_kind(self.compute) } else { x.shallow_clone() };
-        let last = self.leaves.len() - 1;
-        for (i, (w, b)) in self.leaves.iter().enumerate() {
-            h = if low { h.linear(&w.to_kind(self.compute), Some(&b.to_kind(self.compute))) } else { h.linear(w, Some(b)) };
-            if i < last {
-                h = h.relu();
-            }
-        }
-        if low {
-            h.to_kind(Kind::Float)
+    fn in_compute_kind(&self, t: &Tensor) -> Tensor {
+        if self.compute == Kind::Float {
+            t.shallow_clone()
         } else {
-            h
+            t.to_kind(self.compute)
         }
+    }
+
+    pub fn forward(&self, x: &Tensor) -> Tensor {
+        tch::no_grad(|| self.forward_taped(x).0)
+    }
+
+    /// The forward pass, and what its backward pass needs.
+    pub fn forward_taped(&self, x: &Tensor) -> (Tensor, Tape) {
+        let mut tape = Tape { inputs: Vec::with_capacity(self.views.len()), weights: Vec::with_capacity(self.views.len()) };
+        let mut h = self.in_compute_kind(x);
+        let last = self.views.len() - 1;
+        for (i, (w, b)) in self.views.iter().enumerate() {
+            let w = self.in_compute_kind(w);
+            let next = self.in_compute_kind(b).addmm(&h, &w.tr());
+            tape.inputs.push(h);
+            tape.weights.push(w);
+            h = if i < last { next.relu() } else { next };
+        }
+        (h.to_kind(Kind::Float), tape)
+    }
+
+    /// Back-propagates `grad_out` (dL/d output, [rows, outputs]) through the pass that
+    /// recorded `tape`. Writes dL/d parameters into `weight_grad` (flat, the parameters'
+    /// size) if given; returns dL/d input if `input_grad`.
+    pub fn backward(&self, tape: &Tape, grad_out: &Tensor, mut weight_grad: Option<&mut Tensor>, input_grad: bool) -> Option<Tensor> {
+        let mut g = self.in_compute_kind(grad_out);
+        for layer in (0..self.views.len()).rev() {
+            let input = &tape.inputs[layer];
+            if let Some(flat) = weight_grad.as_deref_mut() {
+                let (n_in, n_out) = self.layers[layer];
+                let (w_at, b_at) = self.offsets[layer];
+                let _ = flat.narrow(0, w_at, n_in * n_out).view([n_out, n_in]).copy_(&g.tr().mm(input));
+                let _ = flat.narrow(0, b_at, n_out).copy_(&g.sum_dim_intlist(&[0i64][..], false, self.compute));
+            }
+            if layer == 0 && !input_grad {
+                return None;
+            }
+            let through = g.mm(&tape.weights[layer]);
+            // The layer's input is the previous layer's ReLU output: no gradient where it is 0.
+            g = if layer > 0 { input.threshold_backward(&through, 0.0) } else { through };
+        }
+        Some(g.to_kind(Kind::Float))
     }
 
     /// Copies another network's parameters (same shape) into this one.
@@ -114,7 +141,7 @@ impl Mlp {
     pub fn polyak_towards(&mut self, main: &Mlp, polyak: f64) {
         tch::no_grad(|| {
             let _ = self.params.g_mul_scalar_(polyak);
-            let _ = self.params.g_add_(&(main.params.detach() * (1.0 - polyak)));
+            let _ = self.params.g_add_(&(&main.params * (1.0 - polyak)));
         });
     }
 
@@ -126,14 +153,6 @@ impl Mlp {
     /// Overwrites the parameters from plain numbers; false if the length differs.
     pub fn load(&mut self, values: &[f32]) -> bool {
         load_into(&mut self.params, values)
-    }
-
-    /// Stops (or restarts) gradients into these parameters.
-    pub fn set_trainable(&mut self, trainable: bool) {
-        for (w, b) in &self.leaves {
-            let _ = w.set_requires_grad(trainable);
-            let _ = b.set_requires_grad(trainable);
-        }
     }
 }
 
