@@ -59,52 +59,41 @@ pub fn solve(
     rest: &[f64],
     settings: &IkSettings,
 ) -> f64 {
-    let err = solve_pulled(arm, base, target, q, rest, settings);
-    if err > RETRY_WITHOUT_REST && settings.rest_gain > 0.0 {
-        return solve_pulled(arm, base, target, q, rest, &IkSettings { rest_gain: 0.0, ..*settings });
-    }
-    err
-}
-
-/// Damped least squares with the null-space pull of `settings.rest_gain`.
-fn solve_pulled(
-    arm: &ArmModel,
-    base: &Isometry3<f64>,
-    target: &Isometry3<f64>,
-    q: &mut [f64],
-    rest: &[f64],
-    settings: &IkSettings,
-) -> f64 {
     let n = arm.chain.len();
     let mut jac = DMatrix::<f64>::zeros(6, n);
     let mut pos_err = f64::INFINITY;
-    for _ in 0..settings.max_iterations {
-        let (links, tip) = forward(arm, base, q);
-        let dp = target.translation.vector - tip.translation.vector;
-        let dr = orientation_error(&tip.rotation, &target.rotation);
-        pos_err = dp.norm();
-        if pos_err < settings.tolerance && dr.norm() < settings.tolerance {
+    for rest_gain in [settings.rest_gain, 0.0] {
+        for _ in 0..settings.max_iterations {
+            let (links, tip) = forward(arm, base, q);
+            let dp = target.translation.vector - tip.translation.vector;
+            let dr = orientation_error(&tip.rotation, &target.rotation);
+            pos_err = dp.norm();
+            if pos_err < settings.tolerance && dr.norm() < settings.tolerance {
+                break;
+            }
+            for (i, (joint, frame)) in arm.chain.iter().zip(&links).enumerate() {
+                let axis = frame.rotation * joint.axis;
+                let lin = axis.cross(&(tip.translation.vector - frame.translation.vector));
+                jac.fixed_view_mut::<3, 1>(0, i).copy_from(&lin);
+                jac.fixed_view_mut::<3, 1>(3, i).copy_from(&axis);
+            }
+            let err = Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z);
+            // dq = J^T (J J^T + lambda^2 I)^-1 e
+            let jjt: Matrix6<f64> = (&jac * jac.transpose()).fixed_view::<6, 6>(0, 0).into_owned()
+                + Matrix6::identity() * settings.damping * settings.damping;
+            let Some(inv) = jjt.try_inverse() else { break };
+            let pinv = jac.transpose() * DMatrix::from_column_slice(6, 6, inv.as_slice());
+            let mut dq = &pinv * DVector::from_column_slice(err.as_slice());
+            // Null-space pull towards the rest posture: (I - J+ J) k (rest - q).
+            let pull = DVector::from_iterator(n, q.iter().zip(rest).map(|(qi, ri)| rest_gain * (ri - qi)));
+            let null = DMatrix::<f64>::identity(n, n) - &pinv * &jac;
+            dq += null * pull;
+            for (i, joint) in arm.chain.iter().enumerate() {
+                q[i] = (q[i] + dq[i]).clamp(joint.lower, joint.upper);
+            }
+        }
+        if pos_err <= RETRY_WITHOUT_REST || rest_gain == 0.0 {
             break;
-        }
-        for (i, (joint, frame)) in arm.chain.iter().zip(&links).enumerate() {
-            let axis = frame.rotation * joint.axis;
-            let lin = axis.cross(&(tip.translation.vector - frame.translation.vector));
-            jac.fixed_view_mut::<3, 1>(0, i).copy_from(&lin);
-            jac.fixed_view_mut::<3, 1>(3, i).copy_from(&axis);
-        }
-        let err = Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z);
-        // dq = J^T (J J^T + lambda^2 I)^-1 e
-        let jjt: Matrix6<f64> = (&jac * jac.transpose()).fixed_view::<6, 6>(0, 0).into_owned()
-            + Matrix6::identity() * settings.damping * settings.damping;
-        let Some(inv) = jjt.try_inverse() else { break };
-        let pinv = jac.transpose() * DMatrix::from_column_slice(6, 6, inv.as_slice());
-        let mut dq = &pinv * DVector::from_column_slice(err.as_slice());
-        // Null-space pull towards the rest posture: (I - J+ J) k (rest - q).
-        let pull = DVector::from_iterator(n, q.iter().zip(rest).map(|(qi, ri)| settings.rest_gain * (ri - qi)));
-        let null = DMatrix::<f64>::identity(n, n) - &pinv * &jac;
-        dq += null * pull;
-        for (i, joint) in arm.chain.iter().enumerate() {
-            q[i] = (q[i] + dq[i]).clamp(joint.lower, joint.upper);
         }
     }
     pos_err
@@ -129,9 +118,9 @@ mod tests {
 
     /// High above the table close to the robot (where the receptor expert lifts its
     /// block), the rest-posture pull alone stops short at the shoulder lift's limit;
-    /// the retry without it reaches the target.
+    /// the retry without it reaches the target with the upper arm rolled sideways.
     #[test]
-    fn reaches_high_targets_that_the_rest_posture_pull_stops_short_of() {
+    fn reaches_high_targets_near_the_robot_with_the_upper_arm_rolled() {
         let mut env = FetchEnv::new(SceneConfig::new(SceneKind::PickAndPlace));
         env.reset(Some(0));
         let (arm, base) = (ArmModel::fetch(), *env.world().base());
@@ -139,12 +128,10 @@ mod tests {
         let target = Isometry3::from_parts(Translation3::new(1.216, 0.834, 0.756), crate::world::gripper_rotation());
         // As many iterations as a reset's solve gets (steps warm-start 30 at a time).
         let settings = IkSettings { max_iterations: 300, ..IkSettings::default() };
-        let mut pulled = rest.clone();
-        let short = solve_pulled(&arm, &base, &target, &mut pulled, &rest, &settings);
-        assert!(short > 0.01, "the pulled solve alone was expected to stop short, got {short}");
         let mut q = rest.clone();
         let err = solve(&arm, &base, &target, &mut q, &rest, &settings);
         assert!(err < 1e-4, "position error {err} m");
+        assert!((q[2] - rest[2]).abs() > 0.5, "upper arm roll {} (rest {}): the pull alone reaches this?", q[2], rest[2]);
         for (joint, angle) in arm.chain.iter().zip(&q) {
             assert!((joint.lower..=joint.upper).contains(angle), "joint {} at {angle}", joint.link_name);
         }
