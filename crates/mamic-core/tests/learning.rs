@@ -4,7 +4,11 @@ use common::*;
 use mamic_core::{Algo, Trainer};
 
 fn final_success(algo: Algo, seed: u64) -> Vec<f64> {
-    let config = point_mass_config(algo, seed);
+    let mut config = point_mass_config(algo, seed);
+    // 16 small epochs: at 10, HER's last epoch was 0.7-0.95 over seeds 1-5 (20 test
+    // episodes each, so a float rounding change moved seed 1 from 0.8 to 0.75); at 16
+    // it is 0.9-1.0 for all of them, and plain DDPG 0.0-0.05 throughout.
+    config.schedule.epochs = 16;
     let mut trainer = Trainer::new(config, point_mass_envs(2)).unwrap();
     while !trainer.is_finished() {
         trainer.train_epoch(&mut |_| {}).unwrap();
