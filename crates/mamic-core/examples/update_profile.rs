@@ -50,6 +50,9 @@ fn main() {
         time("adam step, critic", 300, || adam.step(&mut params, &g));
         let a = Tensor::randn([256, 256], (Kind::Float, Device::Cpu));
         time("matmul 256^3", 1000, || drop(a.matmul(&a)));
+        time("matmul 256^3, first operand transposed", 1000, || drop(a.tr().mm(&a)));
+        time("column sums 256x256", 1000, || drop(a.sum_dim_intlist(&[0i64][..], false, Kind::Float)));
+        time("addmm 256^3 with bias", 1000, || drop(a.get(0).addmm(&a, &a.tr())));
         time("relu 256x256", 1000, || drop(a.relu()));
     });
     let config = TrainConfig::default();
@@ -66,7 +69,7 @@ fn main() {
         sources: vec![GoalSource::Behaviour; rows],
     };
     agent.update_normalizers(&batch);
-    time("full update", 200, || {
+    time("full update", 1000, || {
         agent.update(&batch);
     });
     time("critic targets only", 200, || drop(agent.targets(&batch)));

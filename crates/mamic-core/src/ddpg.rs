@@ -39,6 +39,7 @@ pub struct Ddpg {
 
 impl Ddpg {
     pub fn new(config: &DdpgConfig, norm: &NormalizerConfig, obs_size: usize, rng: &mut Rng, device: Device) -> Self {
+        crate::nets::keep_freed_memory_for_reuse();
         let input = obs_size + GOAL_SIZE;
         let hidden = vec![config.hidden_units; config.hidden_layers];
         let sizes = |first: usize, last: usize| [vec![first], hidden.clone(), vec![last]].concat();

@@ -101,10 +101,13 @@ impl Mlp {
         let last = self.views.len() - 1;
         for (i, (w, b)) in self.views.iter().enumerate() {
             let w = self.in_compute_kind(w);
-            let next = self.in_compute_kind(b).addmm(&h, &w.tr());
+            let mut next = self.in_compute_kind(b).addmm(&h, &w.tr());
+            if i < last {
+                let _ = next.relu_();
+            }
             tape.inputs.push(h);
             tape.weights.push(w);
-            h = if i < last { next.relu() } else { next };
+            h = next;
         }
         (h.to_kind(Kind::Float), tape)
     }
@@ -119,8 +122,15 @@ impl Mlp {
             if let Some(flat) = weight_grad.as_deref_mut() {
                 let (n_in, n_out) = self.layers[layer];
                 let (w_at, b_at) = self.offsets[layer];
-                let _ = flat.narrow(0, w_at, n_in * n_out).view([n_out, n_in]).copy_(&g.tr().mm(input));
-                let _ = flat.narrow(0, b_at, n_out).copy_(&g.sum_dim_intlist(&[0i64][..], false, self.compute));
+                let (mut w_grad, mut b_grad) = (flat.narrow(0, w_at, n_in * n_out).view([n_out, n_in]), flat.narrow(0, b_at, n_out));
+                if self.compute == Kind::Float {
+                    // Straight into the flat gradient: no temporary, no copy.
+                    let _ = g.tr().mm_out(&w_grad, input);
+                    let _ = g.sum_intlist_out(&b_grad, &[0i64][..], false, Kind::Float);
+                } else {
+                    let _ = w_grad.copy_(&g.tr().mm(input));
+                    let _ = b_grad.copy_(&g.sum_dim_intlist(&[0i64][..], false, self.compute));
+                }
             }
             if layer == 0 && !input_grad {
                 return None;
@@ -170,6 +180,31 @@ pub fn load_into(t: &mut Tensor, values: &[f32]) -> bool {
     let src = Tensor::from_slice(values).to_device(t.device()).view_as(t);
     tch::no_grad(|| t.copy_(&src));
     true
+}
+
+/// Makes glibc's malloc keep freed memory for reuse instead of handing it back to the
+/// kernel, once per process. Every pass of an update allocates fresh activation and
+/// gradient tensors of 256 KB; by default glibc serves some of those with mmap and
+/// trims the heap after frees, so each update page-faulted its memory in anew (about
+/// 1 600 minor faults per update; measured 8 % of a one-thread update). With a 32 MiB
+/// mmap threshold and a large trim threshold they come back from the heap warm.
+pub fn keep_freed_memory_for_reuse() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        static ONCE: std::sync::Once = std::sync::Once::new();
+        ONCE.call_once(|| {
+            // glibc's malloc.h: M_TRIM_THRESHOLD -1, M_TOP_PAD -2, M_MMAP_THRESHOLD -3.
+            unsafe extern "C" {
+                fn mallopt(param: std::ffi::c_int, value: std::ffi::c_int) -> std::ffi::c_int;
+            }
+            // SAFETY: mallopt only changes allocator settings; it is thread-safe in glibc.
+            unsafe {
+                mallopt(-3, 32 << 20);
+                mallopt(-1, 1 << 30);
+                mallopt(-2, 64 << 20);
+            }
+        });
+    }
 }
 
 /// Flushes denormal floats to zero on this thread while it lives (x86: MXCSR FTZ + DAZ),
