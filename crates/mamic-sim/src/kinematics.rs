@@ -49,8 +49,8 @@ const RETRY_WITHOUT_REST: f64 = 1e-3;
 /// limit short of the target (high above the table close to the robot, the shoulder
 /// lift stops at 70 degrees up and the elbow cannot swing out); the arm's links then
 /// sit centimetres away from the gripper and hit what it holds. So a solve that stays
-/// short of the target is continued without the pull, which finds the other
-/// posture (upper arm rolled sideways) where one exists.
+/// short of the target with a joint at its limit is continued without the pull, which
+/// finds the other posture (upper arm rolled sideways) where one exists.
 pub fn solve(
     arm: &ArmModel,
     base: &Isometry3<f64>,
@@ -92,7 +92,11 @@ pub fn solve(
                 q[i] = (q[i] + dq[i]).clamp(joint.lower, joint.upper);
             }
         }
-        if pos_err <= RETRY_WITHOUT_REST || rest_gain == 0.0 {
+        // Retry only where the pull is what holds the arm back: a joint pressed against
+        // its limit. Short of the target with no joint at a limit, the target is out of
+        // reach (as it often is at the slide table's far end) and a retry would not help.
+        let at_limit = arm.chain.iter().zip(q.iter()).any(|(joint, &angle)| angle <= joint.lower || angle >= joint.upper);
+        if pos_err <= RETRY_WITHOUT_REST || rest_gain == 0.0 || !at_limit {
             break;
         }
     }
