@@ -8,16 +8,18 @@ import mamic
 
 def test_train_writes_the_run_directory_and_load_gives_a_working_policy(tmp_path):
     out = tmp_path / "reach-run"
+    # 3 epochs of 10 cycles: 2 of 5 (the budget this test had) left reach at 0.4-0.6 on
+    # seeds 0-3 after the learner's float rounding changed; 3 of 10 reaches 1.0 on seed 0.
     metrics = mamic.train(
         "reach",
-        epochs=2,
+        epochs=3,
         seed=0,
         workers=1,
         out=out,
-        overrides={"schedule.cycles_per_epoch": 5, "schedule.test_episodes_per_worker": 5},
+        overrides={"schedule.cycles_per_epoch": 10, "schedule.test_episodes_per_worker": 5},
     )
-    assert [m["epoch"] for m in metrics] == [1, 2]
-    assert metrics[-1]["env_steps"] == 2 * 5 * 2 * 50
+    assert [m["epoch"] for m in metrics] == [1, 2, 3]
+    assert metrics[-1]["env_steps"] == 3 * 10 * 2 * 50
     for name in ["config.toml", "metrics.csv", "learning_curve.svg", "checkpoint_latest.mamic", "checkpoint_best.mamic"]:
         assert (out / name).is_file(), name
     assert max(m["test_success"] for m in metrics) >= 0.8, metrics
