@@ -145,7 +145,7 @@ pub fn run(cli: Cli) -> Result<()> {
         }
         Command::Record { episode: e } => record(&e.scene.config()?, e.seed, e.expert, &e.out),
         Command::Bench { what: BenchWhat::Sim { scene, seconds, repeats, threads } } => {
-            let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+            let threads = threads.unwrap_or_else(mamic_sim::vec_env::available_cores);
             bench::sim(&scene.config()?, seconds, repeats, threads)
         }
         Command::Bench { what: BenchWhat::Experts { episodes } } => bench::experts(episodes),

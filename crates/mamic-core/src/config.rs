@@ -309,7 +309,7 @@ impl TrainConfig {
     /// Rollout workers, resolving 0 to the number of cores.
     pub fn worker_count(&self) -> usize {
         if self.run.workers == 0 {
-            std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+            mamic_sim::vec_env::available_cores()
         } else {
             self.run.workers
         }

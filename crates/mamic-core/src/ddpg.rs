@@ -261,10 +261,9 @@ mod tests {
         agent.actor_target.polyak_towards(&Ddpg::new(&config.ddpg, &config.normalizer, OBS_SIZE, &mut rng, Device::Cpu).actor, 0.5);
         let rows = 64;
         let mut v = |n: usize, scale: f64| (0..n).map(|_| rng.uniform(-scale, scale)).collect::<Vec<f64>>();
-        let obs_size = OBS_SIZE;
         let batch = TransitionBatch {
-            obs: v(rows * obs_size, 2.0),
-            next_obs: v(rows * obs_size, 2.0),
+            obs: v(rows * OBS_SIZE, 2.0),
+            next_obs: v(rows * OBS_SIZE, 2.0),
             goals: v(rows * GOAL_SIZE, 1.0),
             actions: v(rows * ACTION_SIZE, 1.0).into_iter().map(|x| x as f32).collect(),
             rewards: v(rows, 1.0).into_iter().map(|x| if x > 0.0 { -1.0 } else { 0.0 }).collect(),

@@ -112,6 +112,5 @@ pub fn checkpoint_path(target: &Path) -> Result<PathBuf> {
 /// depend on the thread count.
 pub fn scene_envs(config: &TrainConfig) -> VecEnv {
     let workers = config.worker_count();
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-    VecEnv::new(&config.scene_config(), workers, workers.min(cores))
+    VecEnv::new(&config.scene_config(), workers, workers.min(mamic_sim::vec_env::available_cores()))
 }

@@ -160,7 +160,7 @@ impl PyVecEnv {
         if num_envs == 0 {
             return Err(PyValueError::new_err("num_envs must be at least 1"));
         }
-        let threads = if threads == 0 { std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1) } else { threads };
+        let threads = if threads == 0 { mamic_sim::vec_env::available_cores() } else { threads };
         Ok(PyVecEnv { envs: VecEnv::new(&scene_config(scene, air_goals)?, num_envs, threads.min(num_envs)) })
     }
 

@@ -20,7 +20,13 @@ pub struct VecEnv<E: GoalEnv = FetchEnv> {
     pool: Option<rayon::ThreadPool>,
 }
 
-/// A pool of `threads` threads for `n` envs, or None when one thread would do.
+/// The number of cores this process may use (1 if unknown): the default thread count.
+pub fn available_cores() -> usize {
+    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+}
+
+/// A pool of `threads` threads for `n` envs, or None when one thread would do. If the
+/// OS refuses the threads, the envs run on the caller's thread: same results, slower.
 fn pool_for(n: usize, threads: usize) -> Option<rayon::ThreadPool> {
     let threads = threads.min(n);
     if threads <= 1 {
@@ -99,9 +105,8 @@ impl<E: GoalEnv> VecEnv<E> {
         self.reset_each(&seeds)
     }
 
-    /// Resets env i with `seeds[i]` (None: continue its own generator), on the threads:
-    /// a reset rebuilds the env's physics world, the dearest part of an episode after
-    /// its steps.
+    /// Resets env i with `seeds[i]` (None: continue its own generator), on the threads
+    /// (a reset rebuilds the env's physics world; about a tenth of a step's cost).
     pub fn reset_each(&mut self, seeds: &[Option<u64>]) -> Vec<GoalObs> {
         assert_eq!(seeds.len(), self.envs.len(), "one seed per environment");
         self.map_envs(seeds, |e, &seed| e.reset(seed))
