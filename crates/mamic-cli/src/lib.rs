@@ -15,7 +15,11 @@ mod bench;
 mod train;
 
 #[derive(Parser)]
-#[command(name = "mamic", version, about = "Goal-conditioned robot learning with curricula (MaMiC) on a Rapier Fetch-like arm")]
+#[command(
+    name = "mamic",
+    version,
+    about = "Goal-conditioned robot learning with curricula (MaMiC) on a Rapier Fetch-like arm"
+)]
 pub struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -116,7 +120,8 @@ struct EpisodeArgs {
 
 impl SceneArgs {
     fn config(&self) -> Result<SceneConfig> {
-        Ok(SceneConfig::from_name(&self.scene)?.with_air_goals(AirGoals::from_name(&self.air_goals)?))
+        Ok(SceneConfig::from_name(&self.scene)?
+            .with_air_goals(AirGoals::from_name(&self.air_goals)?))
     }
 }
 
@@ -134,22 +139,51 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Scenes => {
             for kind in SceneKind::ALL {
-                println!("{:16} observation {:2}, goal 3, action 4", kind.name(), FetchEnv::observation_size_for(kind));
+                println!(
+                    "{:16} observation {:2}, goal 3, action 4",
+                    kind.name(),
+                    FetchEnv::observation_size_for(kind)
+                );
             }
             Ok(())
         }
-        Command::Demo { scene, episodes, seed, out } => demo(&scene.config()?, episodes, seed, &out),
-        Command::Render { episode: e, width, height } => {
-            let options = RenderOptions { width, height, ..RenderOptions::default() };
+        Command::Demo {
+            scene,
+            episodes,
+            seed,
+            out,
+        } => demo(&scene.config()?, episodes, seed, &out),
+        Command::Render {
+            episode: e,
+            width,
+            height,
+        } => {
+            let options = RenderOptions {
+                width,
+                height,
+                ..RenderOptions::default()
+            };
             render(&e.scene.config()?, e.seed, e.expert, &e.out, &options)
         }
         Command::Record { episode: e } => record(&e.scene.config()?, e.seed, e.expert, &e.out),
-        Command::Bench { what: BenchWhat::Sim { scene, seconds, repeats, threads } } => {
+        Command::Bench {
+            what:
+                BenchWhat::Sim {
+                    scene,
+                    seconds,
+                    repeats,
+                    threads,
+                },
+        } => {
             let threads = threads.unwrap_or_else(mamic_sim::vec_env::available_cores);
             bench::sim(&scene.config()?, seconds, repeats, threads)
         }
-        Command::Bench { what: BenchWhat::Experts { episodes } } => bench::experts(episodes),
-        Command::Bench { what: BenchWhat::Learner(args) } => bench::learner(args),
+        Command::Bench {
+            what: BenchWhat::Experts { episodes },
+        } => bench::experts(episodes),
+        Command::Bench {
+            what: BenchWhat::Learner(args),
+        } => bench::learner(args),
         Command::Train(args) => train::train(args),
         Command::Eval(args) => train::eval(args),
     }
@@ -158,8 +192,10 @@ pub fn run(cli: Cli) -> Result<()> {
 fn progress(len: u64, what: &str) -> ProgressBar {
     let bar = ProgressBar::new(len);
     bar.set_style(
-        ProgressStyle::with_template(&format!("{what} {{bar:40}} {{pos}}/{{len}} {{msg}} [{{elapsed_precise}}, {{per_sec}}]"))
-            .expect("valid progress template"),
+        ProgressStyle::with_template(&format!(
+            "{what} {{bar:40}} {{pos}}/{{len}} {{msg}} [{{elapsed_precise}}, {{per_sec}}]"
+        ))
+        .expect("valid progress template"),
     );
     bar
 }
@@ -181,7 +217,8 @@ fn demo(config: &SceneConfig, episodes: u64, seed: u64, out: &Path) -> Result<()
         bar.set_message(format!("success {:.3}", successes as f64 / (i + 1) as f64));
     }
     bar.finish();
-    mamic_sim::demo_io::write_demos(out, &demos).with_context(|| format!("writing demonstrations to {}", out.display()))?;
+    mamic_sim::demo_io::write_demos(out, &demos)
+        .with_context(|| format!("writing demonstrations to {}", out.display()))?;
     println!(
         "{}: {} episodes, expert success rate {:.3} ({successes}/{episodes}), written to {}",
         config.label(),
@@ -193,7 +230,11 @@ fn demo(config: &SceneConfig, episodes: u64, seed: u64, out: &Path) -> Result<()
 }
 
 /// Runs one episode and returns a snapshot after reset and after every step.
-fn episode_frames(config: &SceneConfig, seed: u64, use_expert: bool) -> Result<(Vec<SceneSnapshot>, bool)> {
+fn episode_frames(
+    config: &SceneConfig,
+    seed: u64,
+    use_expert: bool,
+) -> Result<(Vec<SceneSnapshot>, bool)> {
     let mut env = FetchEnv::new(config.clone());
     let mut expert = expert_for(config.kind);
     expert.reset();
@@ -201,7 +242,11 @@ fn episode_frames(config: &SceneConfig, seed: u64, use_expert: bool) -> Result<(
     let mut obs = env.reset(Some(seed));
     let mut frames = vec![env.snapshot()];
     loop {
-        let action = if use_expert { expert.act(&obs) } else { std::array::from_fn(|_| rng.uniform(-1.0, 1.0)) };
+        let action = if use_expert {
+            expert.act(&obs)
+        } else {
+            std::array::from_fn(|_| rng.uniform(-1.0, 1.0))
+        };
         let step = env.step(&action)?;
         frames.push(env.snapshot());
         if step.truncated {
@@ -211,8 +256,18 @@ fn episode_frames(config: &SceneConfig, seed: u64, use_expert: bool) -> Result<(
     }
 }
 
-fn render(config: &SceneConfig, seed: u64, use_expert: bool, out: &Path, options: &RenderOptions) -> Result<()> {
-    let ext = out.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+fn render(
+    config: &SceneConfig,
+    seed: u64,
+    use_expert: bool,
+    out: &Path,
+    options: &RenderOptions,
+) -> Result<()> {
+    let ext = out
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
     match ext.as_str() {
         "png" => {
             let mut env = FetchEnv::new(config.clone());
@@ -233,13 +288,25 @@ fn render(config: &SceneConfig, seed: u64, use_expert: bool, out: &Path, options
 fn record(config: &SceneConfig, seed: u64, use_expert: bool, out: &Path) -> Result<()> {
     let (frames, success) = episode_frames(config, seed, use_expert)?;
     let (label, seed_text) = (config.label(), seed.to_string());
-    write_frames_mcap(out, &frames, &[("scene", label.as_str()), ("seed", seed_text.as_str())])?;
-    println!("wrote {} ({} frames, success at the last step: {success})", out.display(), frames.len());
+    write_frames_mcap(
+        out,
+        &frames,
+        &[("scene", label.as_str()), ("seed", seed_text.as_str())],
+    )?;
+    println!(
+        "wrote {} ({} frames, success at the last step: {success})",
+        out.display(),
+        frames.len()
+    );
     Ok(())
 }
 
 /// Writes snapshots as a Foxglove MCAP recording, with metadata.
-pub(crate) fn write_frames_mcap(out: &Path, frames: &[SceneSnapshot], meta: &[(&str, &str)]) -> Result<()> {
+pub(crate) fn write_frames_mcap(
+    out: &Path,
+    frames: &[SceneSnapshot],
+    meta: &[(&str, &str)],
+) -> Result<()> {
     let mut recorder = mamic_sim::record::EpisodeRecorder::create_with_metadata(out, meta)?;
     for frame in frames {
         recorder.write_frame(frame)?;
@@ -274,7 +341,9 @@ pub fn vec_steps_per_second(envs: &mut VecEnv, seconds: f64, seed: u64) -> Resul
     let mut steps = 0u64;
     while start.elapsed().as_secs_f64() < seconds {
         for _ in 0..50 {
-            let actions: Vec<[f64; 4]> = (0..envs.len()).map(|_| std::array::from_fn(|_| rng.uniform(-1.0, 1.0))).collect();
+            let actions: Vec<[f64; 4]> = (0..envs.len())
+                .map(|_| std::array::from_fn(|_| rng.uniform(-1.0, 1.0)))
+                .collect();
             let results = envs.step(&actions)?;
             for (i, r) in results.iter().enumerate() {
                 if r.truncated {

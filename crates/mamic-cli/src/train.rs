@@ -43,10 +43,13 @@ pub struct TrainArgs {
 }
 
 fn resolve_config(args: &TrainArgs) -> Result<TrainConfig> {
-    let Some(scene) = &args.scene else { bail!("train: name a scene (see `mamic scenes`), or give --resume DIR") };
+    let Some(scene) = &args.scene else {
+        bail!("train: name a scene (see `mamic scenes`), or give --resume DIR")
+    };
     let mut config = match &args.config {
         Some(path) => {
-            let text = std::fs::read_to_string(path).with_context(|| format!("reading config {}", path.display()))?;
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading config {}", path.display()))?;
             TrainConfig::from_toml(&text, &path.display().to_string())?
         }
         None => TrainConfig::default(),
@@ -82,7 +85,10 @@ fn resolve_config(args: &TrainArgs) -> Result<TrainConfig> {
 
 fn progress_bar(epochs: usize, done: usize) -> ProgressBar {
     let bar = ProgressBar::new(epochs as u64);
-    bar.set_style(ProgressStyle::with_template("epoch {pos}/{len} {bar:30} {msg} [{elapsed_precise}]").expect("valid template"));
+    bar.set_style(
+        ProgressStyle::with_template("epoch {pos}/{len} {bar:30} {msg} [{elapsed_precise}]")
+            .expect("valid template"),
+    );
     bar.set_position(done as u64);
     bar
 }
@@ -92,7 +98,12 @@ pub fn train(args: TrainArgs) -> Result<()> {
         Some(dir) => {
             let (config, ck, path) = run::open_for_resume(dir)?;
             let trainer = Trainer::from_checkpoint(&ck, &path, run::scene_envs(&config))?;
-            println!("resuming {} at epoch {} of {}", dir.display(), trainer.progress().epochs_done, config.schedule.epochs);
+            println!(
+                "resuming {} at epoch {} of {}",
+                dir.display(),
+                trainer.progress().epochs_done,
+                config.schedule.epochs
+            );
             (trainer, RunDir { path: dir.clone() })
         }
         None => {
@@ -101,7 +112,12 @@ pub fn train(args: TrainArgs) -> Result<()> {
                 Algo::Her => "her",
                 Algo::Ddpg => "ddpg",
             };
-            let out = args.out.clone().unwrap_or_else(|| PathBuf::from(format!("runs/{}-{algo}-seed{}", config.scene.name, config.run.seed)));
+            let out = args.out.clone().unwrap_or_else(|| {
+                PathBuf::from(format!(
+                    "runs/{}-{algo}-seed{}",
+                    config.scene.name, config.run.seed
+                ))
+            });
             if out.join(run::CONFIG_FILE).exists() {
                 bail!("{} already holds a run: continue it with --resume {0}, or choose another --out", out.display());
             }
@@ -127,9 +143,17 @@ pub fn train(args: TrainArgs) -> Result<()> {
     let mut last_success = trainer.progress().metrics.last().map(|r| r.test_success);
     let result = run::train(&mut trainer, &dir, &mut |event| match event {
         RunEvent::Cycle(c) => {
-            let speed = if c.seconds_in_epoch > 0.0 { (c.cycle * config.schedule.episodes_per_worker * config.worker_count() * 50) as f64 / c.seconds_in_epoch } else { 0.0 };
+            let speed = if c.seconds_in_epoch > 0.0 {
+                (c.cycle * config.schedule.episodes_per_worker * config.worker_count() * 50) as f64
+                    / c.seconds_in_epoch
+            } else {
+                0.0
+            };
             let success = last_success.map_or("-".to_string(), |s| format!("{s:.3}"));
-            bar.set_message(format!("cycle {}/{} test success {success} {speed:.0} env steps/s", c.cycle, c.cycles));
+            bar.set_message(format!(
+                "cycle {}/{} test success {success} {speed:.0} env steps/s",
+                c.cycle, c.cycles
+            ));
         }
         RunEvent::Epoch(row) => {
             last_success = Some(row.test_success);
@@ -180,7 +204,11 @@ pub fn eval(args: EvalArgs) -> Result<()> {
         bail!("--episodes must be at least 1");
     }
     if let Some(p) = &args.render {
-        if p.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()) != Some("gif".into()) {
+        if p.extension()
+            .and_then(|e| e.to_str())
+            .map(|e| e.to_ascii_lowercase())
+            != Some("gif".into())
+        {
             bail!("--render {}: the file must end in .gif", p.display());
         }
     }
@@ -225,7 +253,12 @@ pub fn eval(args: EvalArgs) -> Result<()> {
         write_recording(out, &frames, &config)?;
     }
     if let Some(out) = &args.render {
-        mamic_sim::render::write_gif(out, &frames, &mamic_sim::render::RenderOptions::default(), 40)?;
+        mamic_sim::render::write_gif(
+            out,
+            &frames,
+            &mamic_sim::render::RenderOptions::default(),
+            40,
+        )?;
         println!("wrote {}", out.display());
     }
     Ok(())
@@ -233,7 +266,11 @@ pub fn eval(args: EvalArgs) -> Result<()> {
 
 fn write_recording(out: &Path, frames: &[SceneSnapshot], config: &TrainConfig) -> Result<()> {
     let label = config.scene_config().label();
-    crate::write_frames_mcap(out, frames, &[("scene", label.as_str()), ("source", "mamic eval")])?;
+    crate::write_frames_mcap(
+        out,
+        frames,
+        &[("scene", label.as_str()), ("source", "mamic eval")],
+    )?;
     println!("wrote {} ({} frames)", out.display(), frames.len());
     Ok(())
 }

@@ -5,7 +5,10 @@ use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
 fn mamic(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_mamic")).args(args).output().unwrap()
+    Command::new(env!("CARGO_BIN_EXE_mamic"))
+        .args(args)
+        .output()
+        .unwrap()
 }
 
 fn scratch(name: &str) -> PathBuf {
@@ -19,7 +22,20 @@ fn scratch(name: &str) -> PathBuf {
 fn tiny_reach(out: &Path, epochs: &str) -> Vec<String> {
     let out = out.to_str().unwrap().to_string();
     [
-        "train", "reach", "--epochs", epochs, "--workers", "1", "--seed", "3", "--set", "schedule.cycles_per_epoch=3", "--set", "schedule.test_episodes_per_worker=2", "--out", &out,
+        "train",
+        "reach",
+        "--epochs",
+        epochs,
+        "--workers",
+        "1",
+        "--seed",
+        "3",
+        "--set",
+        "schedule.cycles_per_epoch=3",
+        "--set",
+        "schedule.test_episodes_per_worker=2",
+        "--out",
+        &out,
     ]
     .iter()
     .map(|s| s.to_string())
@@ -27,7 +43,11 @@ fn tiny_reach(out: &Path, epochs: &str) -> Vec<String> {
 }
 
 fn ok(out: &Output) -> String {
-    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(out.status.success(), "{text}");
     text
 }
@@ -35,7 +55,9 @@ fn ok(out: &Output) -> String {
 /// The metrics without the wall-clock columns.
 fn metrics_without_wall_clock(dir: &Path) -> Vec<String> {
     let text = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
-    text.lines().map(|l| l.split(',').take(8).collect::<Vec<_>>().join(",")).collect()
+    text.lines()
+        .map(|l| l.split(',').take(8).collect::<Vec<_>>().join(","))
+        .collect()
 }
 
 fn failure(out: &Output) -> String {
@@ -51,26 +73,67 @@ fn train_writes_every_file_and_eval_reads_them() {
     let run = dir.join("run");
     let args = tiny_reach(&run, "2");
     let text = ok(&mamic(&args.iter().map(String::as_str).collect::<Vec<_>>()));
-    assert!(text.contains("epoch   2"), "epoch lines are printed: {text}");
-    for file in ["config.toml", "metrics.csv", "learning_curve.svg", "checkpoint_latest.mamic", "checkpoint_best.mamic"] {
+    assert!(
+        text.contains("epoch   2"),
+        "epoch lines are printed: {text}"
+    );
+    for file in [
+        "config.toml",
+        "metrics.csv",
+        "learning_curve.svg",
+        "checkpoint_latest.mamic",
+        "checkpoint_best.mamic",
+    ] {
         assert!(run.join(file).is_file(), "{file} missing");
     }
     let rows = metrics_without_wall_clock(&run);
     assert_eq!(rows.len(), 3, "header and two epochs: {rows:?}");
     assert!(rows[0].starts_with("epoch,env_steps,updates,test_success"));
-    assert!(rows[2].starts_with("2,600,240,"), "2 epochs x 3 cycles x 2 episodes x 50 steps, 40 updates per cycle: {}", rows[2]);
+    assert!(
+        rows[2].starts_with("2,600,240,"),
+        "2 epochs x 3 cycles x 2 episodes x 50 steps, 40 updates per cycle: {}",
+        rows[2]
+    );
     let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
     let parsed = mamic_core::TrainConfig::from_toml(&config, "config.toml").unwrap();
-    assert_eq!((parsed.scene.name.as_str(), parsed.run.seed, parsed.run.workers, parsed.schedule.epochs), ("reach", 3, 1, 2));
-    assert!(std::fs::read_to_string(run.join("learning_curve.svg")).unwrap().starts_with("<svg"));
+    assert_eq!(
+        (
+            parsed.scene.name.as_str(),
+            parsed.run.seed,
+            parsed.run.workers,
+            parsed.schedule.epochs
+        ),
+        ("reach", 3, 1, 2)
+    );
+    assert!(std::fs::read_to_string(run.join("learning_curve.svg"))
+        .unwrap()
+        .starts_with("<svg"));
 
     let (mcap, gif) = (dir.join("eval.mcap"), dir.join("eval.gif"));
-    let text = ok(&mamic(&["eval", run.to_str().unwrap(), "--episodes", "3", "--record", mcap.to_str().unwrap(), "--render", gif.to_str().unwrap()]));
-    assert!(text.contains("success rate") && text.contains("over 3 deterministic episodes"), "{text}");
-    assert!(std::fs::metadata(&mcap).unwrap().len() > 1000 && std::fs::metadata(&gif).unwrap().len() > 1000);
+    let text = ok(&mamic(&[
+        "eval",
+        run.to_str().unwrap(),
+        "--episodes",
+        "3",
+        "--record",
+        mcap.to_str().unwrap(),
+        "--render",
+        gif.to_str().unwrap(),
+    ]));
+    assert!(
+        text.contains("success rate") && text.contains("over 3 deterministic episodes"),
+        "{text}"
+    );
+    assert!(
+        std::fs::metadata(&mcap).unwrap().len() > 1000
+            && std::fs::metadata(&gif).unwrap().len() > 1000
+    );
     // A run directory is never overwritten by a new run.
     let err = failure(&mamic(&args.iter().map(String::as_str).collect::<Vec<_>>()));
-    assert!(err.contains("already holds a run") && err.contains("--resume"), "{err}");
+    assert!(
+        err.contains("already holds a run") && err.contains("--resume"),
+        "{err}"
+    );
     std::fs::remove_dir_all(dir).ok();
 }
 
@@ -82,10 +145,18 @@ fn a_run_killed_with_sigkill_resumes_to_the_same_metrics() {
     ok(&mamic(&a.iter().map(String::as_str).collect::<Vec<_>>()));
 
     let b = tiny_reach(&killed, "4");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_mamic")).args(&b).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_mamic"))
+        .args(&b)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
     let start = Instant::now();
     while !killed.join("metrics.csv").exists() || metrics_without_wall_clock(&killed).len() < 2 {
-        assert!(start.elapsed() < Duration::from_secs(300), "the first epoch never finished");
+        assert!(
+            start.elapsed() < Duration::from_secs(300),
+            "the first epoch never finished"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
     child.kill().unwrap(); // SIGKILL
@@ -96,7 +167,11 @@ fn a_run_killed_with_sigkill_resumes_to_the_same_metrics() {
 
     let text = ok(&mamic(&["train", "--resume", killed.to_str().unwrap()]));
     assert!(text.contains("resuming"), "{text}");
-    assert_eq!(metrics_without_wall_clock(&killed), metrics_without_wall_clock(&straight), "resumed after {partial} epochs");
+    assert_eq!(
+        metrics_without_wall_clock(&killed),
+        metrics_without_wall_clock(&straight),
+        "resumed after {partial} epochs"
+    );
     std::fs::remove_dir_all(dir).ok();
 }
 
@@ -106,24 +181,60 @@ fn bad_training_input_is_a_clear_error() {
     let config = dir.join("bad.toml");
     std::fs::write(&config, "[ddpg]\nbatch_sise = 128\n").unwrap();
     let out_dir = dir.join("never");
-    let err = failure(&mamic(&["train", "reach", "--config", config.to_str().unwrap(), "--out", out_dir.to_str().unwrap()]));
-    assert!(err.contains("bad.toml") && err.contains("batch_sise"), "{err}");
+    let err = failure(&mamic(&[
+        "train",
+        "reach",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]));
+    assert!(
+        err.contains("bad.toml") && err.contains("batch_sise"),
+        "{err}"
+    );
     assert!(!out_dir.exists(), "nothing is written for a bad config");
     std::fs::write(&config, "[schedule]\nepochs = \"many\"\n").unwrap();
-    let err = failure(&mamic(&["train", "reach", "--config", config.to_str().unwrap(), "--out", out_dir.to_str().unwrap()]));
+    let err = failure(&mamic(&[
+        "train",
+        "reach",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]));
     assert!(err.contains("epochs"), "{err}");
-    let err = failure(&mamic(&["train", "reach", "--set", "ddpg.gamma=2", "--out", out_dir.to_str().unwrap()]));
+    let err = failure(&mamic(&[
+        "train",
+        "reach",
+        "--set",
+        "ddpg.gamma=2",
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]));
     assert!(err.contains("ddpg.gamma"), "{err}");
 
-    let err = failure(&mamic(&["eval", dir.join("nothing.mamic").to_str().unwrap()]));
-    assert!(err.contains("nothing.mamic") && err.contains("no such file"), "{err}");
+    let err = failure(&mamic(&[
+        "eval",
+        dir.join("nothing.mamic").to_str().unwrap(),
+    ]));
+    assert!(
+        err.contains("nothing.mamic") && err.contains("no such file"),
+        "{err}"
+    );
     let corrupt = dir.join("corrupt.mamic");
     std::fs::write(&corrupt, b"MAMICKP1 and then garbage that is long enough").unwrap();
     let err = failure(&mamic(&["eval", corrupt.to_str().unwrap()]));
-    assert!(err.contains("corrupt.mamic") && err.contains("corrupt"), "{err}");
+    assert!(
+        err.contains("corrupt.mamic") && err.contains("corrupt"),
+        "{err}"
+    );
     let empty = dir.join("empty-run");
     std::fs::create_dir_all(&empty).unwrap();
     let err = failure(&mamic(&["train", "--resume", empty.to_str().unwrap()]));
-    assert!(err.contains("checkpoint_latest.mamic") && err.contains("nothing to resume"), "{err}");
+    assert!(
+        err.contains("checkpoint_latest.mamic") && err.contains("nothing to resume"),
+        "{err}"
+    );
     std::fs::remove_dir_all(dir).ok();
 }

@@ -19,11 +19,17 @@ fn time(label: &str, n: usize, mut f: impl FnMut()) {
     for _ in 0..n {
         f();
     }
-    println!("{label:44} {:8.3} ms", start.elapsed().as_secs_f64() * 1e3 / n as f64);
+    println!(
+        "{label:44} {:8.3} ms",
+        start.elapsed().as_secs_f64() * 1e3 / n as f64
+    );
 }
 
 fn main() {
-    let threads: i32 = std::env::args().nth(1).map(|s| s.parse().expect("threads: a number")).unwrap_or(1);
+    let threads: i32 = std::env::args()
+        .nth(1)
+        .map(|s| s.parse().expect("threads: a number"))
+        .unwrap_or(1);
     tch::set_num_threads(threads);
     let _ftz = mamic_core::nets::FlushDenormals::new();
     let mut rng = Rng::new(1);
@@ -50,9 +56,15 @@ fn main() {
         time("adam step, critic", 300, || adam.step(&mut params, &g));
         let a = Tensor::randn([256, 256], (Kind::Float, Device::Cpu));
         time("matmul 256^3", 1000, || drop(a.matmul(&a)));
-        time("matmul 256^3, first operand transposed", 1000, || drop(a.tr().mm(&a)));
-        time("column sums 256x256", 1000, || drop(a.sum_dim_intlist(&[0i64][..], false, Kind::Float)));
-        time("addmm 256^3 with bias", 1000, || drop(a.get(0).addmm(&a, &a.tr())));
+        time("matmul 256^3, first operand transposed", 1000, || {
+            drop(a.tr().mm(&a))
+        });
+        time("column sums 256x256", 1000, || {
+            drop(a.sum_dim_intlist(&[0i64][..], false, Kind::Float))
+        });
+        time("addmm 256^3 with bias", 1000, || {
+            drop(a.get(0).addmm(&a, &a.tr()))
+        });
         time("relu 256x256", 1000, || drop(a.relu()));
     });
     let config = TrainConfig::default();

@@ -21,7 +21,15 @@ pub struct Adam {
 impl Adam {
     pub fn new(params: &Tensor, lr: f64) -> Self {
         let zeros = || Tensor::zeros(params.size(), (Kind::Float, params.device()));
-        Adam { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, steps: 0, m: zeros(), v: zeros() }
+        Adam {
+            lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            steps: 0,
+            m: zeros(),
+            v: zeros(),
+        }
     }
 
     pub fn steps(&self) -> u64 {
@@ -47,9 +55,20 @@ impl Adam {
     /// The step as one pass over the four arrays (CPU, contiguous float32): libtorch's
     /// seven element-wise operations cost 0.23 ms per step on a 140 000-parameter
     /// network. False (nothing done) for other tensors.
-    fn step_in_place_on_cpu(&mut self, params: &mut Tensor, grad: &Tensor, lr_t: f64, flush: bool) -> bool {
+    fn step_in_place_on_cpu(
+        &mut self,
+        params: &mut Tensor,
+        grad: &Tensor,
+        lr_t: f64,
+        flush: bool,
+    ) -> bool {
         let n = params.numel();
-        let usable = |t: &Tensor| t.device() == Device::Cpu && t.kind() == Kind::Float && t.is_contiguous() && t.numel() == n;
+        let usable = |t: &Tensor| {
+            t.device() == Device::Cpu
+                && t.kind() == Kind::Float
+                && t.is_contiguous()
+                && t.numel() == n
+        };
         if ![&*params, grad, &self.m, &self.v].into_iter().all(usable) {
             return false;
         }
@@ -64,7 +83,12 @@ impl Adam {
                 std::slice::from_raw_parts_mut(self.v.data_ptr() as *mut f32, n),
             )
         };
-        let (b1, b2, eps, lr_t) = (self.beta1 as f32, self.beta2 as f32, self.eps as f32, lr_t as f32);
+        let (b1, b2, eps, lr_t) = (
+            self.beta1 as f32,
+            self.beta2 as f32,
+            self.eps as f32,
+            lr_t as f32,
+        );
         let floor = DENORMAL_FLOOR as f32;
         for i in 0..n {
             let mut mi = m[i] + (1.0 - b1) * (g[i] - m[i]);
@@ -147,11 +171,20 @@ mod tests {
         let moments = |a: &Adam| (tensor_to_vec(&a.m), tensor_to_vec(&a.v));
         let ((m1, v1), (m2, v2)) = (moments(&fast), moments(&reference));
         for (a, b) in m1.iter().zip(&m2).chain(v1.iter().zip(&v2)) {
-            assert!((a - b).abs() <= 1e-4 * b.abs().max(1e-3), "moment {a} against {b}");
+            assert!(
+                (a - b).abs() <= 1e-4 * b.abs().max(1e-3),
+                "moment {a} against {b}"
+            );
         }
         for (i, moments) in [&m1, &v1, &m2, &v2].iter().enumerate() {
-            assert!(moments.iter().skip(1).step_by(2).all(|&x| x == 0.0), "moment set {i}: odd units not flushed");
-            assert!(moments.iter().step_by(2).all(|&x| x != 0.0), "moment set {i}: an even unit flushed");
+            assert!(
+                moments.iter().skip(1).step_by(2).all(|&x| x == 0.0),
+                "moment set {i}: odd units not flushed"
+            );
+            assert!(
+                moments.iter().step_by(2).all(|&x| x != 0.0),
+                "moment set {i}: an even unit flushed"
+            );
         }
     }
 }

@@ -3,7 +3,7 @@
 //! count), and end-to-end env steps/s of training at a given update ratio.
 use crate::config::TrainConfig;
 use crate::ddpg::{Ddpg, ACTION_SIZE};
-use crate::replay::{TransitionBatch, TransitionIndex, GoalSource, GOAL_SIZE};
+use crate::replay::{GoalSource, TransitionBatch, TransitionIndex, GOAL_SIZE};
 use crate::trainer::Trainer;
 use mamic_sim::rng::Rng;
 use mamic_sim::vec_env::VecEnv;
@@ -29,15 +29,42 @@ impl Gemm {
 /// forward y = x W^T is [B, in] x [in, out]; the input gradient [B, out] x [out, in]; the
 /// weight gradient [out, B] x [B, in]. Inputs that need no gradient get no input GEMM.
 pub fn update_gemms(actor: &[(i64, i64)], critic: &[(i64, i64)], batch: i64) -> Vec<Gemm> {
-    let fwd = |layers: &[(i64, i64)]| layers.iter().map(|&(i, o)| Gemm { m: batch, k: i, n: o }).collect::<Vec<_>>();
-    let input_grads = |layers: &[(i64, i64)], first: bool| {
-        layers.iter().enumerate().filter(|(l, _)| first || *l > 0).map(|(_, &(i, o))| Gemm { m: batch, k: o, n: i }).collect::<Vec<_>>()
+    let fwd = |layers: &[(i64, i64)]| {
+        layers
+            .iter()
+            .map(|&(i, o)| Gemm {
+                m: batch,
+                k: i,
+                n: o,
+            })
+            .collect::<Vec<_>>()
     };
-    let weight_grads = |layers: &[(i64, i64)]| layers.iter().map(|&(i, o)| Gemm { m: o, k: batch, n: i }).collect::<Vec<_>>();
+    let input_grads = |layers: &[(i64, i64)], first: bool| {
+        layers
+            .iter()
+            .enumerate()
+            .filter(|(l, _)| first || *l > 0)
+            .map(|(_, &(i, o))| Gemm {
+                m: batch,
+                k: o,
+                n: i,
+            })
+            .collect::<Vec<_>>()
+    };
+    let weight_grads = |layers: &[(i64, i64)]| {
+        layers
+            .iter()
+            .map(|&(i, o)| Gemm {
+                m: o,
+                k: batch,
+                n: i,
+            })
+            .collect::<Vec<_>>()
+    };
     [
-        fwd(actor),                // target actor on o'
-        fwd(critic),               // target critic
-        fwd(critic),               // critic on (o, g, u)
+        fwd(actor),  // target actor on o'
+        fwd(critic), // target critic
+        fwd(critic), // critic on (o, g, u)
         input_grads(critic, false),
         weight_grads(critic),
         fwd(actor),                // actor on (o, g)
@@ -67,8 +94,14 @@ fn random_batch(obs_size: usize, batch: usize, rng: &mut Rng) -> TransitionBatch
         obs: v(batch * obs_size),
         next_obs: v(batch * obs_size),
         goals: v(batch * GOAL_SIZE),
-        actions: v(batch * ACTION_SIZE).into_iter().map(|x| x as f32).collect(),
-        rewards: v(batch).into_iter().map(|x| if x > 0.0 { -1.0 } else { 0.0 }).collect(),
+        actions: v(batch * ACTION_SIZE)
+            .into_iter()
+            .map(|x| x as f32)
+            .collect(),
+        rewards: v(batch)
+            .into_iter()
+            .map(|x| if x > 0.0 { -1.0 } else { 0.0 })
+            .collect(),
         indices: vec![TransitionIndex { episode: 0, t: 0 }; batch],
         sources: vec![GoalSource::Behaviour; batch],
     }
@@ -78,7 +111,13 @@ fn random_batch(obs_size: usize, batch: usize, rng: &mut Rng) -> TransitionBatch
 pub fn measure_updates(config: &TrainConfig, obs_size: usize, seconds: f64) -> UpdateFigures {
     tch::set_num_threads(config.run.torch_threads.max(1) as i32);
     let mut rng = Rng::new(7);
-    let mut agent = Ddpg::new(&config.ddpg, &config.normalizer, obs_size, &mut rng, Device::Cpu);
+    let mut agent = Ddpg::new(
+        &config.ddpg,
+        &config.normalizer,
+        obs_size,
+        &mut rng,
+        Device::Cpu,
+    );
     let batch = random_batch(obs_size, config.ddpg.batch_size, &mut rng);
     agent.update_normalizers(&batch);
     for _ in 0..5 {
@@ -91,7 +130,11 @@ pub fn measure_updates(config: &TrainConfig, obs_size: usize, seconds: f64) -> U
         updates += 1;
     }
     let updates_per_second = updates as f64 / start.elapsed().as_secs_f64();
-    let gemms = update_gemms(agent.actor.layer_sizes(), agent.critic.layer_sizes(), config.ddpg.batch_size as i64);
+    let gemms = update_gemms(
+        agent.actor.layer_sizes(),
+        agent.critic.layer_sizes(),
+        config.ddpg.batch_size as i64,
+    );
     let flops_per_update: f64 = gemms.iter().map(Gemm::flops).sum();
     UpdateFigures {
         precision: matmul_kind(config),
@@ -117,7 +160,12 @@ pub fn matmul_kind(config: &TrainConfig) -> Kind {
 pub fn matmul_rate(gemms: &[Gemm], seconds: f64, kind: Kind) -> f64 {
     let operands: Vec<(Tensor, Tensor)> = gemms
         .iter()
-        .map(|g| (Tensor::randn([g.m, g.k], (kind, Device::Cpu)), Tensor::randn([g.k, g.n], (kind, Device::Cpu))))
+        .map(|g| {
+            (
+                Tensor::randn([g.m, g.k], (kind, Device::Cpu)),
+                Tensor::randn([g.k, g.n], (kind, Device::Cpu)),
+            )
+        })
         .collect();
     let flops_per_round: f64 = gemms.iter().map(Gemm::flops).sum();
     tch::no_grad(|| {
@@ -155,7 +203,11 @@ impl TrainingFigures {
 
 /// Trains `cycles` cycles (no test episodes) and times them: everything the training loop
 /// does (rollouts with exploration, storing, normaliser updates, HER sampling, updates).
-pub fn measure_training<E: GoalEnv>(mut config: TrainConfig, envs: VecEnv<E>, cycles: usize) -> crate::Result<TrainingFigures> {
+pub fn measure_training<E: GoalEnv>(
+    mut config: TrainConfig,
+    envs: VecEnv<E>,
+    cycles: usize,
+) -> crate::Result<TrainingFigures> {
     config.schedule.cycles_per_epoch = cycles;
     config.schedule.test_episodes_per_worker = 0;
     config.schedule.epochs = 1;
@@ -163,5 +215,10 @@ pub fn measure_training<E: GoalEnv>(mut config: TrainConfig, envs: VecEnv<E>, cy
     let mut trainer = Trainer::new(config, envs)?;
     let start = Instant::now();
     let row = trainer.train_epoch(&mut |_| {})?;
-    Ok(TrainingFigures { workers, env_steps: row.env_steps, updates: row.updates, seconds: start.elapsed().as_secs_f64() })
+    Ok(TrainingFigures {
+        workers,
+        env_steps: row.env_steps,
+        updates: row.updates,
+        seconds: start.elapsed().as_secs_f64(),
+    })
 }

@@ -55,7 +55,11 @@ pub struct Checkpoint {
 
 impl Checkpoint {
     pub fn new(meta: serde_json::Value) -> Self {
-        Checkpoint { meta, arrays: HashMap::new(), order: Vec::new() }
+        Checkpoint {
+            meta,
+            arrays: HashMap::new(),
+            order: Vec::new(),
+        }
     }
 
     pub fn push(&mut self, name: &str, array: Array) {
@@ -73,10 +77,18 @@ impl Checkpoint {
                     Array::F64(v) => ("f64", v.len()),
                     Array::Bool(v) => ("bool", v.len()),
                 };
-                ArrayEntry { name: name.clone(), dtype: dtype.into(), len }
+                ArrayEntry {
+                    name: name.clone(),
+                    dtype: dtype.into(),
+                    len,
+                }
             })
             .collect();
-        let header = serde_json::to_vec(&Header { meta: self.meta.clone(), arrays: entries }).expect("header serialises");
+        let header = serde_json::to_vec(&Header {
+            meta: self.meta.clone(),
+            arrays: entries,
+        })
+        .expect("header serialises");
         mamic_sim::atomic::write_atomically(path, |w| {
             let mut hash = Fnv::new();
             let mut put = |w: &mut dyn Write, bytes: &[u8]| -> std::io::Result<()> {
@@ -92,14 +104,16 @@ impl Checkpoint {
                     Array::F32(v) => {
                         for part in v.chunks(1 << 14) {
                             chunk.clear();
-                            part.iter().for_each(|x| chunk.extend_from_slice(&x.to_le_bytes()));
+                            part.iter()
+                                .for_each(|x| chunk.extend_from_slice(&x.to_le_bytes()));
                             put(w, &chunk)?;
                         }
                     }
                     Array::F64(v) => {
                         for part in v.chunks(1 << 13) {
                             chunk.clear();
-                            part.iter().for_each(|x| chunk.extend_from_slice(&x.to_le_bytes()));
+                            part.iter()
+                                .for_each(|x| chunk.extend_from_slice(&x.to_le_bytes()));
                             put(w, &chunk)?;
                         }
                     }
@@ -112,15 +126,27 @@ impl Checkpoint {
             }
             w.write_all(&hash.0.to_le_bytes())
         })
-        .map_err(|e| CoreError::Checkpoint { path: path.into(), message: format!("cannot write: {e}") })
+        .map_err(|e| CoreError::Checkpoint {
+            path: path.into(),
+            message: format!("cannot write: {e}"),
+        })
     }
 
     pub fn load(path: &Path) -> Result<Self> {
-        let corrupt = |message: String| CoreError::Checkpoint { path: path.into(), message };
+        let corrupt = |message: String| CoreError::Checkpoint {
+            path: path.into(),
+            message,
+        };
         let mut bytes = Vec::new();
         std::fs::File::open(path)
             .and_then(|mut f| f.read_to_end(&mut bytes))
-            .map_err(|e| corrupt(if e.kind() == std::io::ErrorKind::NotFound { "no such file".into() } else { format!("cannot read: {e}") }))?;
+            .map_err(|e| {
+                corrupt(if e.kind() == std::io::ErrorKind::NotFound {
+                    "no such file".into()
+                } else {
+                    format!("cannot read: {e}")
+                })
+            })?;
         if bytes.len() < 24 || &bytes[..8] != MAGIC {
             return Err(corrupt("not a mamic checkpoint (bad magic)".into()));
         }
@@ -131,8 +157,12 @@ impl Checkpoint {
             return Err(corrupt("corrupt or truncated (checksum mismatch)".into()));
         }
         let header_len = u64::from_le_bytes(body[8..16].try_into().expect("8 bytes")) as usize;
-        let header_end = 16usize.checked_add(header_len).filter(|&e| e <= body.len()).ok_or_else(|| corrupt("header length out of range".into()))?;
-        let header: Header = serde_json::from_slice(&body[16..header_end]).map_err(|e| corrupt(format!("bad header: {e}")))?;
+        let header_end = 16usize
+            .checked_add(header_len)
+            .filter(|&e| e <= body.len())
+            .ok_or_else(|| corrupt("header length out of range".into()))?;
+        let header: Header = serde_json::from_slice(&body[16..header_end])
+            .map_err(|e| corrupt(format!("bad header: {e}")))?;
         let mut offset = header_end;
         let mut checkpoint = Checkpoint::new(header.meta);
         for entry in header.arrays {
@@ -140,14 +170,32 @@ impl Checkpoint {
                 "f32" => 4,
                 "f64" => 8,
                 "bool" => 1,
-                other => return Err(corrupt(format!("array {}: unknown dtype {other}", entry.name))),
+                other => {
+                    return Err(corrupt(format!(
+                        "array {}: unknown dtype {other}",
+                        entry.name
+                    )))
+                }
             };
-            let end = entry.len.checked_mul(width).and_then(|n| n.checked_add(offset)).filter(|&e| e <= body.len());
-            let end = end.ok_or_else(|| corrupt(format!("array {} runs past the end", entry.name)))?;
+            let end = entry
+                .len
+                .checked_mul(width)
+                .and_then(|n| n.checked_add(offset))
+                .filter(|&e| e <= body.len());
+            let end =
+                end.ok_or_else(|| corrupt(format!("array {} runs past the end", entry.name)))?;
             let raw = &body[offset..end];
             let array = match width {
-                4 => Array::F32(raw.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().expect("4"))).collect()),
-                8 => Array::F64(raw.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().expect("8"))).collect()),
+                4 => Array::F32(
+                    raw.chunks_exact(4)
+                        .map(|c| f32::from_le_bytes(c.try_into().expect("4")))
+                        .collect(),
+                ),
+                8 => Array::F64(
+                    raw.chunks_exact(8)
+                        .map(|c| f64::from_le_bytes(c.try_into().expect("8")))
+                        .collect(),
+                ),
                 _ => Array::Bool(raw.iter().map(|&b| b != 0).collect()),
             };
             checkpoint.push(&entry.name, array);
@@ -157,7 +205,10 @@ impl Checkpoint {
     }
 
     fn missing(&self, path: &Path, name: &str, what: &str) -> CoreError {
-        CoreError::Checkpoint { path: path.into(), message: format!("array `{name}` is missing or not {what}") }
+        CoreError::Checkpoint {
+            path: path.into(),
+            message: format!("array `{name}` is missing or not {what}"),
+        }
     }
 
     pub fn f32(&self, path: &Path, name: &str) -> Result<&[f32]> {

@@ -146,7 +146,10 @@ impl Default for TrainConfig {
 
 impl Default for SceneSection {
     fn default() -> Self {
-        SceneSection { name: "receptor".into(), air_goals: "half".into() }
+        SceneSection {
+            name: "receptor".into(),
+            air_goals: "half".into(),
+        }
     }
 }
 
@@ -169,31 +172,53 @@ impl Default for DdpgConfig {
 
 impl Default for ReplayConfig {
     fn default() -> Self {
-        ReplayConfig { buffer_size: 1_000_000, strategy: ReplayStrategy::Future, k: 4.0 }
+        ReplayConfig {
+            buffer_size: 1_000_000,
+            strategy: ReplayStrategy::Future,
+            k: 4.0,
+        }
     }
 }
 
 impl Default for NormalizerConfig {
     fn default() -> Self {
-        NormalizerConfig { clip_obs: 200.0, eps: 0.01, clip: 5.0 }
+        NormalizerConfig {
+            clip_obs: 200.0,
+            eps: 0.01,
+            clip: 5.0,
+        }
     }
 }
 
 impl Default for ExplorationConfig {
     fn default() -> Self {
-        ExplorationConfig { random_eps: 0.3, noise_eps: 0.2 }
+        ExplorationConfig {
+            random_eps: 0.3,
+            noise_eps: 0.2,
+        }
     }
 }
 
 impl Default for ScheduleConfig {
     fn default() -> Self {
-        ScheduleConfig { epochs: 50, cycles_per_epoch: 50, episodes_per_worker: 2, updates_per_cycle: 40, test_episodes_per_worker: 10 }
+        ScheduleConfig {
+            epochs: 50,
+            cycles_per_epoch: 50,
+            episodes_per_worker: 2,
+            updates_per_cycle: 40,
+            test_episodes_per_worker: 10,
+        }
     }
 }
 
 impl Default for RunSection {
     fn default() -> Self {
-        RunSection { seed: 0, workers: 0, torch_threads: 1, device: "cpu".into() }
+        RunSection {
+            seed: 0,
+            workers: 0,
+            torch_threads: 1,
+            device: "cpu".into(),
+        }
     }
 }
 
@@ -207,7 +232,10 @@ impl TrainConfig {
 
     /// Parses a TOML document; `origin` (a file name) is quoted in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<Self> {
-        let config: TrainConfig = toml::from_str(text).map_err(|e| CoreError::Config { origin: origin.into(), message: one_line(&e.to_string()) })?;
+        let config: TrainConfig = toml::from_str(text).map_err(|e| CoreError::Config {
+            origin: origin.into(),
+            message: one_line(&e.to_string()),
+        })?;
         config.validate(origin)?;
         Ok(config)
     }
@@ -221,7 +249,10 @@ impl TrainConfig {
         let origin = format!("--set {assignment}");
         let (path, raw) = assignment
             .split_once('=')
-            .ok_or_else(|| CoreError::Config { origin: origin.clone(), message: "expected section.field=value".into() })?;
+            .ok_or_else(|| CoreError::Config {
+                origin: origin.clone(),
+                message: "expected section.field=value".into(),
+            })?;
         let path = path.trim();
         let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
             Ok(mut t) => t.remove("v").expect("parsed key"),
@@ -231,11 +262,15 @@ impl TrainConfig {
         let mut node = &mut tree;
         let keys: Vec<&str> = path.split('.').collect();
         for (i, key) in keys.iter().enumerate() {
-            let table = node
-                .as_table_mut()
-                .ok_or_else(|| CoreError::Config { origin: origin.clone(), message: format!("`{}` is not a section", keys[..i].join(".")) })?;
+            let table = node.as_table_mut().ok_or_else(|| CoreError::Config {
+                origin: origin.clone(),
+                message: format!("`{}` is not a section", keys[..i].join(".")),
+            })?;
             if !table.contains_key(*key) {
-                return Err(CoreError::Config { origin: origin.clone(), message: format!("unknown field `{path}`") });
+                return Err(CoreError::Config {
+                    origin: origin.clone(),
+                    message: format!("unknown field `{path}`"),
+                });
             }
             if i + 1 == keys.len() {
                 table.insert(key.to_string(), value.clone());
@@ -243,10 +278,12 @@ impl TrainConfig {
             }
             node = table.get_mut(*key).expect("checked");
         }
-        let updated: TrainConfig = tree.try_into().map_err(|e: toml::de::Error| CoreError::Config {
-            origin: origin.clone(),
-            message: format!("field `{path}`: {}", one_line(&e.to_string())),
-        })?;
+        let updated: TrainConfig =
+            tree.try_into()
+                .map_err(|e: toml::de::Error| CoreError::Config {
+                    origin: origin.clone(),
+                    message: format!("field `{path}`: {}", one_line(&e.to_string())),
+                })?;
         updated.validate(&origin)?;
         *self = updated;
         Ok(())
@@ -254,16 +291,33 @@ impl TrainConfig {
 
     /// Range checks serde cannot express.
     pub fn validate(&self, origin: &str) -> Result<()> {
-        let bad = |field: &str, why: String| Err(CoreError::Config { origin: origin.into(), message: format!("field `{field}`: {why}") });
+        let bad = |field: &str, why: String| {
+            Err(CoreError::Config {
+                origin: origin.into(),
+                message: format!("field `{field}`: {why}"),
+            })
+        };
         if mamic_sim::SceneKind::from_name(&self.scene.name).is_err() {
-            return bad("scene.name", format!("unknown scene {:?} (`mamic scenes` lists them)", self.scene.name));
+            return bad(
+                "scene.name",
+                format!(
+                    "unknown scene {:?} (`mamic scenes` lists them)",
+                    self.scene.name
+                ),
+            );
         }
         if mamic_sim::AirGoals::from_name(&self.scene.air_goals).is_err() {
-            return bad("scene.air_goals", format!("{:?} is not `half` or `always`", self.scene.air_goals));
+            return bad(
+                "scene.air_goals",
+                format!("{:?} is not `half` or `always`", self.scene.air_goals),
+            );
         }
         let d = &self.ddpg;
         if d.hidden_layers == 0 || d.hidden_units == 0 {
-            return bad("ddpg.hidden_layers", "the networks need at least one hidden layer of at least one unit".into());
+            return bad(
+                "ddpg.hidden_layers",
+                "the networks need at least one hidden layer of at least one unit".into(),
+            );
         }
         if !(0.0..1.0).contains(&d.gamma) {
             return bad("ddpg.gamma", format!("{} is not in [0, 1)", d.gamma));
@@ -278,21 +332,39 @@ impl TrainConfig {
             return bad("ddpg.actor_lr", "learning rates must be positive".into());
         }
         if self.replay.k < 0.0 || !self.replay.k.is_finite() {
-            return bad("replay.k", format!("{} is not a non-negative number", self.replay.k));
+            return bad(
+                "replay.k",
+                format!("{} is not a non-negative number", self.replay.k),
+            );
         }
         if self.replay.buffer_size < mamic_sim::env::MAX_EPISODE_STEPS {
-            return bad("replay.buffer_size", format!("{} cannot hold one episode", self.replay.buffer_size));
+            return bad(
+                "replay.buffer_size",
+                format!("{} cannot hold one episode", self.replay.buffer_size),
+            );
         }
         let e = &self.exploration;
         if !(0.0..=1.0).contains(&e.random_eps) || e.noise_eps < 0.0 {
-            return bad("exploration.random_eps", "random_eps must be in [0, 1] and noise_eps >= 0".into());
+            return bad(
+                "exploration.random_eps",
+                "random_eps must be in [0, 1] and noise_eps >= 0".into(),
+            );
         }
         let s = &self.schedule;
         if s.cycles_per_epoch == 0 || s.episodes_per_worker == 0 {
-            return bad("schedule.cycles_per_epoch", "cycles and episodes per worker must be at least 1".into());
+            return bad(
+                "schedule.cycles_per_epoch",
+                "cycles and episodes per worker must be at least 1".into(),
+            );
         }
-        if !(self.run.device == "cpu" || self.run.device == "cuda" || self.run.device.starts_with("cuda:")) {
-            return bad("run.device", format!("{:?} is not `cpu`, `cuda` or `cuda:N`", self.run.device));
+        if !(self.run.device == "cpu"
+            || self.run.device == "cuda"
+            || self.run.device.starts_with("cuda:"))
+        {
+            return bad(
+                "run.device",
+                format!("{:?} is not `cpu`, `cuda` or `cuda:N`", self.run.device),
+            );
         }
         Ok(())
     }

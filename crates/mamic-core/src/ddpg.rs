@@ -38,13 +38,21 @@ pub struct Ddpg {
 }
 
 impl Ddpg {
-    pub fn new(config: &DdpgConfig, norm: &NormalizerConfig, obs_size: usize, rng: &mut Rng, device: Device) -> Self {
+    pub fn new(
+        config: &DdpgConfig,
+        norm: &NormalizerConfig,
+        obs_size: usize,
+        rng: &mut Rng,
+        device: Device,
+    ) -> Self {
         crate::nets::keep_freed_memory_for_reuse();
         let input = obs_size + GOAL_SIZE;
         let hidden = vec![config.hidden_units; config.hidden_layers];
         let sizes = |first: usize, last: usize| [vec![first], hidden.clone(), vec![last]].concat();
         let bf16 = config.matmul_precision == MatmulPrecision::Bf16;
-        let mlp = |rng: &mut Rng, first: usize, last: usize| Mlp::new(&sizes(first, last), rng, device).with_bf16_matmuls(bf16);
+        let mlp = |rng: &mut Rng, first: usize, last: usize| {
+            Mlp::new(&sizes(first, last), rng, device).with_bf16_matmuls(bf16)
+        };
         let actor = mlp(rng, input, ACTION_SIZE);
         let critic = mlp(rng, input + ACTION_SIZE, 1);
         let mut actor_target = mlp(rng, input, ACTION_SIZE);
@@ -80,16 +88,23 @@ impl Ddpg {
         let mut data = vec![0f32; rows * width];
         for (i, row) in data.chunks_exact_mut(width).enumerate() {
             let (o, rest) = row.split_at_mut(self.obs_size);
-            self.obs_normalizer.normalize_into(&obs[i * self.obs_size..(i + 1) * self.obs_size], o);
+            self.obs_normalizer
+                .normalize_into(&obs[i * self.obs_size..(i + 1) * self.obs_size], o);
             let (g, a) = rest.split_at_mut(GOAL_SIZE);
-            self.goal_normalizer.normalize_into(&goals[i * GOAL_SIZE..(i + 1) * GOAL_SIZE], g);
+            self.goal_normalizer
+                .normalize_into(&goals[i * GOAL_SIZE..(i + 1) * GOAL_SIZE], g);
             if let Some(actions) = actions {
-                for (dst, &src) in a.iter_mut().zip(&actions[i * ACTION_SIZE..(i + 1) * ACTION_SIZE]) {
+                for (dst, &src) in a
+                    .iter_mut()
+                    .zip(&actions[i * ACTION_SIZE..(i + 1) * ACTION_SIZE])
+                {
                     *dst = (src as f64 / MAX_U) as f32;
                 }
             }
         }
-        Tensor::from_slice(&data).view([rows as i64, width as i64]).to_device(self.device)
+        Tensor::from_slice(&data)
+            .view([rows as i64, width as i64])
+            .to_device(self.device)
     }
 
     fn policy(actor: &Mlp, x: &Tensor) -> Tensor {
@@ -107,7 +122,13 @@ impl Ddpg {
 
     /// Q(o, g, u) of the main critic, one per row.
     pub fn q_values(&self, obs: &[f64], goals: &[f64], actions: &[f32]) -> Vec<f32> {
-        tch::no_grad(|| crate::nets::tensor_to_vec(&self.critic.forward(&self.inputs(obs, goals, Some(actions)))))
+        tch::no_grad(|| {
+            crate::nets::tensor_to_vec(&self.critic.forward(&self.inputs(
+                obs,
+                goals,
+                Some(actions),
+            )))
+        })
     }
 
     /// Adds a batch's observations and goals to the normalisers' statistics.
@@ -129,7 +150,9 @@ impl Ddpg {
     fn critic_targets(&self, next_inputs: &Tensor, rewards: &Tensor) -> Tensor {
         tch::no_grad(|| {
             let next_actions = Self::policy(&self.actor_target, next_inputs) / MAX_U;
-            let next_q = self.critic_target.forward(&Tensor::cat(&[next_inputs, &next_actions], 1));
+            let next_q = self
+                .critic_target
+                .forward(&Tensor::cat(&[next_inputs, &next_actions], 1));
             let y = rewards + next_q * self.config.gamma;
             if self.config.clip_return {
                 y.clamp(self.return_floor(), 0.0)
@@ -143,7 +166,10 @@ impl Ddpg {
     pub fn targets(&self, batch: &TransitionBatch) -> Vec<f32> {
         let rows = batch.len() as i64;
         let next_inputs = self.inputs(&batch.next_obs, &batch.goals, None);
-        let rewards = Tensor::from_slice(&batch.rewards).to_kind(Kind::Float).view([rows, 1]).to_device(self.device);
+        let rewards = Tensor::from_slice(&batch.rewards)
+            .to_kind(Kind::Float)
+            .view([rows, 1])
+            .to_device(self.device);
         crate::nets::tensor_to_vec(&self.critic_targets(&next_inputs, &rewards))
     }
 
@@ -168,27 +194,48 @@ impl Ddpg {
         let rows = batch.len() as i64;
         let inputs = self.inputs(&batch.obs, &batch.goals, None);
         let next_inputs = self.inputs(&batch.next_obs, &batch.goals, None);
-        let actions = Tensor::from_slice(&batch.actions).view([rows, ACTION_SIZE as i64]).to_device(self.device);
-        let rewards = Tensor::from_slice(&batch.rewards).to_kind(Kind::Float).view([rows, 1]).to_device(self.device);
+        let actions = Tensor::from_slice(&batch.actions)
+            .view([rows, ACTION_SIZE as i64])
+            .to_device(self.device);
+        let rewards = Tensor::from_slice(&batch.rewards)
+            .to_kind(Kind::Float)
+            .view([rows, 1])
+            .to_device(self.device);
 
         let targets = self.critic_targets(&next_inputs, &rewards);
-        let (q, critic_tape) = self.critic.forward_taped(&Tensor::cat(&[&inputs, &(actions / MAX_U)], 1));
+        let (q, critic_tape) = self
+            .critic
+            .forward_taped(&Tensor::cat(&[&inputs, &(actions / MAX_U)], 1));
         let error = &q - &targets;
         let critic_loss = error.square().mean(Kind::Float);
         let mut critic_grad = self.critic.zero_grad();
-        self.critic.backward(&critic_tape, &(&error * (2.0 / rows as f64)), Some(&mut critic_grad), false);
+        self.critic.backward(
+            &critic_tape,
+            &(&error * (2.0 / rows as f64)),
+            Some(&mut critic_grad),
+            false,
+        );
 
         let (pre_tanh, actor_tape) = self.actor.forward_taped(&inputs);
         let u = pre_tanh.tanh(); // pi / max_u
         let (q_pi, q_pi_tape) = self.critic.forward_taped(&Tensor::cat(&[&inputs, &u], 1));
-        let actor_loss = -q_pi.mean(Kind::Float) + u.square().mean(Kind::Float) * self.config.action_l2;
+        let actor_loss =
+            -q_pi.mean(Kind::Float) + u.square().mean(Kind::Float) * self.config.action_l2;
         let d_q_pi = Tensor::full([rows, 1], -1.0 / rows as f64, (Kind::Float, self.device));
-        let d_critic_input = self.critic.backward(&q_pi_tape, &d_q_pi, None, true).expect("input gradient asked for");
+        let d_critic_input = self
+            .critic
+            .backward(&q_pi_tape, &d_q_pi, None, true)
+            .expect("input gradient asked for");
         let input_width = d_critic_input.size()[1] - ACTION_SIZE as i64;
         let d_u = d_critic_input.narrow(1, input_width, ACTION_SIZE as i64)
             + &u * (2.0 * self.config.action_l2 / (rows * ACTION_SIZE as i64) as f64);
         let mut actor_grad = self.actor.zero_grad();
-        self.actor.backward(&actor_tape, &Tensor::tanh_backward(&d_u, &u), Some(&mut actor_grad), false);
+        self.actor.backward(
+            &actor_tape,
+            &Tensor::tanh_backward(&d_u, &u),
+            Some(&mut actor_grad),
+            false,
+        );
 
         let stats = UpdateStats {
             critic_loss: f64::try_from(&critic_loss).unwrap_or(f64::NAN),
@@ -200,8 +247,10 @@ impl Ddpg {
 
     /// Moves both target networks towards the main ones.
     pub fn update_targets(&mut self) {
-        self.actor_target.polyak_towards(&self.actor, self.config.polyak);
-        self.critic_target.polyak_towards(&self.critic, self.config.polyak);
+        self.actor_target
+            .polyak_towards(&self.actor, self.config.polyak);
+        self.critic_target
+            .polyak_towards(&self.critic, self.config.polyak);
     }
 }
 
@@ -213,7 +262,9 @@ pub fn explore(action: &mut [f32], noise_eps: f64, random_eps: f64, rng: &mut Rn
     }
     // One coin and a full random action always drawn, so the stream does not depend on
     // the coin (as numpy's vectorised draws in the baselines).
-    let random: Vec<f64> = (0..action.len()).map(|_| rng.uniform(-MAX_U, MAX_U)).collect();
+    let random: Vec<f64> = (0..action.len())
+        .map(|_| rng.uniform(-MAX_U, MAX_U))
+        .collect();
     if rng.unit() < random_eps {
         for (a, r) in action.iter_mut().zip(random) {
             *a = r as f32;
@@ -248,7 +299,10 @@ mod tests {
     fn assert_close(a: &Tensor, b: &Tensor, tolerance: f64, what: &str) {
         let scale = f64::try_from(b.abs().max()).unwrap();
         let diff = f64::try_from((a - b).abs().max()).unwrap();
-        assert!(scale > 0.0 && diff <= tolerance * scale, "{what}: max difference {diff} against max {scale}");
+        assert!(
+            scale > 0.0 && diff <= tolerance * scale,
+            "{what}: max difference {diff} against max {scale}"
+        );
     }
 
     const OBS_SIZE: usize = 10;
@@ -257,16 +311,42 @@ mod tests {
     /// updates), and a random batch it has normalised.
     fn agent_and_batch(config: &TrainConfig) -> (Ddpg, TransitionBatch) {
         let mut rng = Rng::new(5);
-        let mut agent = Ddpg::new(&config.ddpg, &config.normalizer, OBS_SIZE, &mut rng, Device::Cpu);
-        agent.actor_target.polyak_towards(&Ddpg::new(&config.ddpg, &config.normalizer, OBS_SIZE, &mut rng, Device::Cpu).actor, 0.5);
+        let mut agent = Ddpg::new(
+            &config.ddpg,
+            &config.normalizer,
+            OBS_SIZE,
+            &mut rng,
+            Device::Cpu,
+        );
+        agent.actor_target.polyak_towards(
+            &Ddpg::new(
+                &config.ddpg,
+                &config.normalizer,
+                OBS_SIZE,
+                &mut rng,
+                Device::Cpu,
+            )
+            .actor,
+            0.5,
+        );
         let rows = 64;
-        let mut v = |n: usize, scale: f64| (0..n).map(|_| rng.uniform(-scale, scale)).collect::<Vec<f64>>();
+        let mut v = |n: usize, scale: f64| {
+            (0..n)
+                .map(|_| rng.uniform(-scale, scale))
+                .collect::<Vec<f64>>()
+        };
         let batch = TransitionBatch {
             obs: v(rows * OBS_SIZE, 2.0),
             next_obs: v(rows * OBS_SIZE, 2.0),
             goals: v(rows * GOAL_SIZE, 1.0),
-            actions: v(rows * ACTION_SIZE, 1.0).into_iter().map(|x| x as f32).collect(),
-            rewards: v(rows, 1.0).into_iter().map(|x| if x > 0.0 { -1.0 } else { 0.0 }).collect(),
+            actions: v(rows * ACTION_SIZE, 1.0)
+                .into_iter()
+                .map(|x| x as f32)
+                .collect(),
+            rewards: v(rows, 1.0)
+                .into_iter()
+                .map(|x| if x > 0.0 { -1.0 } else { 0.0 })
+                .collect(),
             indices: vec![TransitionIndex { episode: 0, t: 0 }; rows],
             sources: vec![GoalSource::Behaviour; rows],
         };
@@ -290,10 +370,21 @@ mod tests {
         let inputs = agent.inputs(&batch.obs, &batch.goals, None);
         let next_inputs = agent.inputs(&batch.next_obs, &batch.goals, None);
         let actions = Tensor::from_slice(&batch.actions).view([rows as i64, ACTION_SIZE as i64]);
-        let rewards = Tensor::from_slice(&batch.rewards).to_kind(Kind::Float).view([rows as i64, 1]);
+        let rewards = Tensor::from_slice(&batch.rewards)
+            .to_kind(Kind::Float)
+            .view([rows as i64, 1]);
         let targets = agent.critic_targets(&next_inputs, &rewards);
-        let critic_params = agent.critic.params().detach().copy().set_requires_grad(true);
-        let q = autograd_mlp(&critic_params, agent.critic.layer_sizes(), &Tensor::cat(&[&inputs, &actions], 1));
+        let critic_params = agent
+            .critic
+            .params()
+            .detach()
+            .copy()
+            .set_requires_grad(true);
+        let q = autograd_mlp(
+            &critic_params,
+            agent.critic.layer_sizes(),
+            &Tensor::cat(&[&inputs, &actions], 1),
+        );
         let critic_loss = (&targets - &q).square().mean(Kind::Float);
         critic_loss.backward();
         assert_close(&critic_grad, &critic_params.grad(), 1e-4, "critic gradient");
@@ -302,8 +393,13 @@ mod tests {
         let actor_params = agent.actor.params().detach().copy().set_requires_grad(true);
         let frozen_critic = agent.critic.params().detach();
         let pi = autograd_mlp(&actor_params, agent.actor.layer_sizes(), &inputs).tanh();
-        let q_pi = autograd_mlp(&frozen_critic, agent.critic.layer_sizes(), &Tensor::cat(&[&inputs, &pi], 1));
-        let actor_loss = -q_pi.mean(Kind::Float) + pi.square().mean(Kind::Float) * config.ddpg.action_l2;
+        let q_pi = autograd_mlp(
+            &frozen_critic,
+            agent.critic.layer_sizes(),
+            &Tensor::cat(&[&inputs, &pi], 1),
+        );
+        let actor_loss =
+            -q_pi.mean(Kind::Float) + pi.square().mean(Kind::Float) * config.ddpg.action_l2;
         actor_loss.backward();
         assert_close(&actor_grad, &actor_params.grad(), 1e-4, "actor gradient");
         assert!((stats.actor_loss - f64::try_from(&actor_loss).unwrap()).abs() < 1e-5);

@@ -8,9 +8,17 @@ pub enum CoreError {
     #[error("checkpoint {path}: {message}")]
     Checkpoint { path: PathBuf, message: String },
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("training stopped at epoch {epoch}, update {update}: the {what} is not finite ({value}); the last good checkpoint is kept")]
-    NonFinite { epoch: usize, update: usize, what: &'static str, value: f64 },
+    NonFinite {
+        epoch: usize,
+        update: usize,
+        what: &'static str,
+        value: f64,
+    },
     #[error("environment: {0}")]
     Sim(#[from] mamic_sim::SimError),
     #[error("libtorch: {0}")]

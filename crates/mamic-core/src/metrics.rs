@@ -26,7 +26,16 @@ impl MetricsRow {
     pub fn csv_line(&self) -> String {
         format!(
             "{},{},{},{},{},{},{},{},{:.3},{:.3}",
-            self.epoch, self.env_steps, self.updates, self.test_success, self.train_success, self.mean_q, self.actor_loss, self.critic_loss, self.epoch_seconds, self.wall_seconds
+            self.epoch,
+            self.env_steps,
+            self.updates,
+            self.test_success,
+            self.train_success,
+            self.mean_q,
+            self.actor_loss,
+            self.critic_loss,
+            self.epoch_seconds,
+            self.wall_seconds
         )
     }
 }
@@ -50,34 +59,90 @@ pub fn learning_curve_svg(rows: &[MetricsRow], title: &str) -> String {
     let x = |epoch: f64| left + plot_w * epoch / max_epoch;
     let y = |rate: f64| top + plot_h * (1.0 - rate.clamp(0.0, 1.0));
     let mut s = String::new();
-    let _ = write!(s, r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif" font-size="12">"#);
+    let _ = write!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif" font-size="12">"#
+    );
     let _ = write!(s, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
-    let _ = write!(s, r#"<text x="{}" y="22" text-anchor="middle" font-size="14">{}</text>"#, w / 2.0, xml_escape(title));
+    let _ = write!(
+        s,
+        r#"<text x="{}" y="22" text-anchor="middle" font-size="14">{}</text>"#,
+        w / 2.0,
+        xml_escape(title)
+    );
     for i in 0..=5 {
         let rate = i as f64 / 5.0;
-        let _ = write!(s, r##"<line x1="{left}" y1="{0}" x2="{1}" y2="{0}" stroke="#ddd"/><text x="{2}" y="{3}" text-anchor="end">{rate:.1}</text>"##, y(rate), w - right, left - 6.0, y(rate) + 4.0);
+        let _ = write!(
+            s,
+            r##"<line x1="{left}" y1="{0}" x2="{1}" y2="{0}" stroke="#ddd"/><text x="{2}" y="{3}" text-anchor="end">{rate:.1}</text>"##,
+            y(rate),
+            w - right,
+            left - 6.0,
+            y(rate) + 4.0
+        );
     }
     let ticks = 5.min(max_epoch as usize).max(1);
     for i in 0..=ticks {
         let epoch = (max_epoch * i as f64 / ticks as f64).round();
-        let _ = write!(s, r#"<text x="{}" y="{}" text-anchor="middle">{epoch}</text>"#, x(epoch), h - bottom + 18.0);
+        let _ = write!(
+            s,
+            r#"<text x="{}" y="{}" text-anchor="middle">{epoch}</text>"#,
+            x(epoch),
+            h - bottom + 18.0
+        );
     }
-    let _ = write!(s, r##"<rect x="{left}" y="{top}" width="{plot_w}" height="{plot_h}" fill="none" stroke="#333"/>"##);
-    let _ = write!(s, r#"<text x="{}" y="{}" text-anchor="middle">epoch</text>"#, left + plot_w / 2.0, h - 12.0);
-    let _ = write!(s, r#"<text x="16" y="{}" text-anchor="middle" transform="rotate(-90 16 {})">success rate</text>"#, top + plot_h / 2.0, top + plot_h / 2.0);
+    let _ = write!(
+        s,
+        r##"<rect x="{left}" y="{top}" width="{plot_w}" height="{plot_h}" fill="none" stroke="#333"/>"##
+    );
+    let _ = write!(
+        s,
+        r#"<text x="{}" y="{}" text-anchor="middle">epoch</text>"#,
+        left + plot_w / 2.0,
+        h - 12.0
+    );
+    let _ = write!(
+        s,
+        r#"<text x="16" y="{}" text-anchor="middle" transform="rotate(-90 16 {})">success rate</text>"#,
+        top + plot_h / 2.0,
+        top + plot_h / 2.0
+    );
     for (field, colour, label, row) in [(0, "#1f77b4", "test", 0.0), (1, "#ff7f0e", "train", 1.0)] {
         let points: Vec<String> = rows
             .iter()
-            .map(|r| format!("{:.1},{:.1}", x(r.epoch as f64), y(if field == 0 { r.test_success } else { r.train_success })))
+            .map(|r| {
+                format!(
+                    "{:.1},{:.1}",
+                    x(r.epoch as f64),
+                    y(if field == 0 {
+                        r.test_success
+                    } else {
+                        r.train_success
+                    })
+                )
+            })
             .collect();
-        let _ = write!(s, r#"<polyline fill="none" stroke="{colour}" stroke-width="2" points="{}"/>"#, points.join(" "));
+        let _ = write!(
+            s,
+            r#"<polyline fill="none" stroke="{colour}" stroke-width="2" points="{}"/>"#,
+            points.join(" ")
+        );
         let ly = top + 14.0 + 16.0 * row;
-        let _ = write!(s, r#"<line x1="{}" y1="{ly}" x2="{}" y2="{ly}" stroke="{colour}" stroke-width="2"/><text x="{}" y="{}">{label}</text>"#, left + 10.0, left + 30.0, left + 36.0, ly + 4.0);
+        let _ = write!(
+            s,
+            r#"<line x1="{}" y1="{ly}" x2="{}" y2="{ly}" stroke="{colour}" stroke-width="2"/><text x="{}" y="{}">{label}</text>"#,
+            left + 10.0,
+            left + 30.0,
+            left + 36.0,
+            ly + 4.0
+        );
     }
     s.push_str("</svg>\n");
     s
 }
 
 fn xml_escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }

@@ -36,7 +36,10 @@ pub struct Tape {
 impl Mlp {
     /// A ReLU MLP with layer sizes `sizes` (input, hidden..., output); the output is linear.
     pub fn new(sizes: &[usize], rng: &mut Rng, device: Device) -> Self {
-        let layers: Vec<(i64, i64)> = sizes.windows(2).map(|w| (w[0] as i64, w[1] as i64)).collect();
+        let layers: Vec<(i64, i64)> = sizes
+            .windows(2)
+            .map(|w| (w[0] as i64, w[1] as i64))
+            .collect();
         let mut values: Vec<f32> = Vec::new();
         for &(n_in, n_out) in &layers {
             let bound = (6.0 / (n_in + n_out) as f64).sqrt();
@@ -54,7 +57,13 @@ impl Mlp {
             offset += n_in * n_out + n_out;
             views.push((w, b));
         }
-        Mlp { params, views, offsets, layers, compute: Kind::Float }
+        Mlp {
+            params,
+            views,
+            offsets,
+            layers,
+            compute: Kind::Float,
+        }
     }
 
     /// Computes the layers in bfloat16 (the parameters, their gradients and the output
@@ -96,7 +105,10 @@ impl Mlp {
 
     /// The forward pass, and what its backward pass needs.
     pub fn forward_taped(&self, x: &Tensor) -> (Tensor, Tape) {
-        let mut tape = Tape { inputs: Vec::with_capacity(self.views.len()), weights: Vec::with_capacity(self.views.len()) };
+        let mut tape = Tape {
+            inputs: Vec::with_capacity(self.views.len()),
+            weights: Vec::with_capacity(self.views.len()),
+        };
         let mut h = self.in_compute_kind(x);
         let last = self.views.len() - 1;
         for (i, (w, b)) in self.views.iter().enumerate() {
@@ -115,14 +127,23 @@ impl Mlp {
     /// Back-propagates `grad_out` (dL/d output, [rows, outputs]) through the pass that
     /// recorded `tape`. Writes dL/d parameters into `weight_grad` (flat, the parameters'
     /// size) if given; returns dL/d input if `input_grad`.
-    pub fn backward(&self, tape: &Tape, grad_out: &Tensor, mut weight_grad: Option<&mut Tensor>, input_grad: bool) -> Option<Tensor> {
+    pub fn backward(
+        &self,
+        tape: &Tape,
+        grad_out: &Tensor,
+        mut weight_grad: Option<&mut Tensor>,
+        input_grad: bool,
+    ) -> Option<Tensor> {
         let mut g = self.in_compute_kind(grad_out);
         for layer in (0..self.views.len()).rev() {
             let input = &tape.inputs[layer];
             if let Some(flat) = weight_grad.as_deref_mut() {
                 let (n_in, n_out) = self.layers[layer];
                 let (w_at, b_at) = self.offsets[layer];
-                let (mut w_grad, mut b_grad) = (flat.narrow(0, w_at, n_in * n_out).view([n_out, n_in]), flat.narrow(0, b_at, n_out));
+                let (mut w_grad, mut b_grad) = (
+                    flat.narrow(0, w_at, n_in * n_out).view([n_out, n_in]),
+                    flat.narrow(0, b_at, n_out),
+                );
                 if self.compute == Kind::Float {
                     // Straight into the flat gradient: no temporary, no copy.
                     let _ = g.tr().mm_out(&w_grad, input);
@@ -137,7 +158,11 @@ impl Mlp {
             }
             let through = g.mm(&tape.weights[layer]);
             // The layer's input is the previous layer's ReLU output: no gradient where it is 0.
-            g = if layer > 0 { input.threshold_backward(&through, 0.0) } else { through };
+            g = if layer > 0 {
+                input.threshold_backward(&through, 0.0)
+            } else {
+                through
+            };
         }
         Some(g.to_kind(Kind::Float))
     }
@@ -168,7 +193,11 @@ impl Mlp {
 
 /// A 1-D f32 tensor's values.
 pub fn tensor_to_vec(t: &Tensor) -> Vec<f32> {
-    let t = t.detach().to_device(Device::Cpu).to_kind(Kind::Float).contiguous();
+    let t = t
+        .detach()
+        .to_device(Device::Cpu)
+        .to_kind(Kind::Float)
+        .contiguous();
     Vec::<f32>::try_from(&t.flatten(0, -1)).expect("a float tensor converts")
 }
 

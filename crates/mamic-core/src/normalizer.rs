@@ -18,7 +18,17 @@ pub struct Normalizer {
 
 impl Normalizer {
     pub fn new(size: usize, eps: f64, clip: f64, clip_obs: f64) -> Self {
-        Normalizer { size, eps, clip, clip_obs, sum: vec![0.0; size], sum_sq: vec![0.0; size], count: 0.0, mean: vec![0.0; size], std: vec![1.0; size] }
+        Normalizer {
+            size,
+            eps,
+            clip,
+            clip_obs,
+            sum: vec![0.0; size],
+            sum_sq: vec![0.0; size],
+            count: 0.0,
+            mean: vec![0.0; size],
+            std: vec![1.0; size],
+        }
     }
 
     pub fn size(&self) -> usize {
@@ -36,7 +46,12 @@ impl Normalizer {
 
     /// Adds rows (flattened, `size` values each) to the statistics and recomputes mean/std.
     pub fn update(&mut self, rows: &[f64]) {
-        assert_eq!(rows.len() % self.size, 0, "normaliser rows must have {} values", self.size);
+        assert_eq!(
+            rows.len() % self.size,
+            0,
+            "normaliser rows must have {} values",
+            self.size
+        );
         for row in rows.chunks_exact(self.size) {
             for (j, &x) in row.iter().enumerate() {
                 let x = x.clamp(-self.clip_obs, self.clip_obs);

@@ -11,7 +11,12 @@ use mamic_sim::rng::Rng;
 /// Chooses the training goal of each sampled transition.
 pub trait GoalRelabeler: Send {
     /// One goal (and where it came from) per index, in order.
-    fn relabel(&mut self, store: &dyn EpisodeStore, indices: &[TransitionIndex], rng: &mut Rng) -> Vec<([f64; GOAL_SIZE], GoalSource)>;
+    fn relabel(
+        &mut self,
+        store: &dyn EpisodeStore,
+        indices: &[TransitionIndex],
+        rng: &mut Rng,
+    ) -> Vec<([f64; GOAL_SIZE], GoalSource)>;
 }
 
 /// Hindsight relabelling with probability `probability` by one of HER's strategies.
@@ -24,7 +29,10 @@ pub struct HerRelabeler {
 impl HerRelabeler {
     /// 'future' with k = 4 (probability 0.8), as the baselines.
     pub fn future(k: f64) -> Self {
-        HerRelabeler { strategy: ReplayStrategy::Future, probability: 1.0 - 1.0 / (1.0 + k) }
+        HerRelabeler {
+            strategy: ReplayStrategy::Future,
+            probability: 1.0 - 1.0 / (1.0 + k),
+        }
     }
 
     /// The achieved-goal index a relabelled goal of step t comes from.
@@ -40,7 +48,12 @@ impl HerRelabeler {
 }
 
 impl GoalRelabeler for HerRelabeler {
-    fn relabel(&mut self, store: &dyn EpisodeStore, indices: &[TransitionIndex], rng: &mut Rng) -> Vec<([f64; GOAL_SIZE], GoalSource)> {
+    fn relabel(
+        &mut self,
+        store: &dyn EpisodeStore,
+        indices: &[TransitionIndex],
+        rng: &mut Rng,
+    ) -> Vec<([f64; GOAL_SIZE], GoalSource)> {
         let horizon = store.horizon();
         indices
             .iter()
@@ -50,7 +63,10 @@ impl GoalRelabeler for HerRelabeler {
                 let coin = rng.unit();
                 if self.strategy != ReplayStrategy::None && coin < self.probability {
                     let source = self.source_index(ix.t, horizon, rng);
-                    (store.achieved(ix.episode, source), GoalSource::Achieved(source))
+                    (
+                        store.achieved(ix.episode, source),
+                        GoalSource::Achieved(source),
+                    )
                 } else {
                     (store.goal(ix.episode), GoalSource::Behaviour)
                 }

@@ -7,9 +7,9 @@
 //! it (receptor), T+1 activation flags (flag t+1 is the one after step t).
 use crate::checkpoint::{Array, Checkpoint};
 use crate::relabel::GoalRelabeler;
-use std::path::Path;
 use mamic_sim::rng::Rng;
 use serde::{Deserialize, Serialize};
+use std::path::Path;
 
 pub const GOAL_SIZE: usize = 3;
 
@@ -93,7 +93,12 @@ pub fn sample_transitions(
 ) -> mamic_sim::Result<TransitionBatch> {
     let (n, horizon, obs_size) = (store.episode_count(), store.horizon(), store.obs_size());
     assert!(n > 0, "cannot sample from an empty replay buffer");
-    let indices: Vec<TransitionIndex> = (0..batch).map(|_| TransitionIndex { episode: rng.below(n), t: rng.below(horizon) }).collect();
+    let indices: Vec<TransitionIndex> = (0..batch)
+        .map(|_| TransitionIndex {
+            episode: rng.below(n),
+            t: rng.below(horizon),
+        })
+        .collect();
     let relabelled = relabeler.relabel(store, &indices, rng);
     let mut out = TransitionBatch {
         obs: Vec::with_capacity(batch * obs_size),
@@ -109,7 +114,8 @@ pub fn sample_transitions(
     for (ix, (goal, source)) in out.indices.iter().zip(relabelled) {
         let (e, t) = (ix.episode, ix.t);
         out.obs.extend(store.obs(e, t).iter().map(|&x| x as f64));
-        out.next_obs.extend(store.obs(e, t + 1).iter().map(|&x| x as f64));
+        out.next_obs
+            .extend(store.obs(e, t + 1).iter().map(|&x| x as f64));
         out.actions.extend_from_slice(store.action(e, t));
         out.goals.extend_from_slice(&goal);
         out.sources.push(source);
@@ -134,7 +140,11 @@ impl<'a> EpisodeSlice<'a> {
     pub fn new(episodes: &'a [Episode]) -> Self {
         let first = &episodes[0];
         let horizon = first.actions.len() / 4;
-        EpisodeSlice { episodes, horizon, obs_size: first.obs.len() / (horizon + 1) }
+        EpisodeSlice {
+            episodes,
+            horizon,
+            obs_size: first.obs.len() / (horizon + 1),
+        }
     }
 }
 
@@ -195,7 +205,14 @@ impl ReplayBuffer {
     /// activation flags is learnt from the first one stored.
     pub fn new(transitions: usize, horizon: usize, obs_size: usize) -> Self {
         ReplayBuffer {
-            meta: BufferMeta { capacity: (transitions / horizon).max(1), horizon, obs_size, has_flags: false, len: 0, stored_total: 0 },
+            meta: BufferMeta {
+                capacity: (transitions / horizon).max(1),
+                horizon,
+                obs_size,
+                has_flags: false,
+                len: 0,
+                stored_total: 0,
+            },
             obs: Vec::new(),
             achieved: Vec::new(),
             goals: Vec::new(),
@@ -223,12 +240,24 @@ impl ReplayBuffer {
     /// Stores episodes; once full, each replaces a uniformly chosen stored one.
     pub fn store(&mut self, episodes: &[Episode], rng: &mut Rng) {
         for ep in episodes {
-            assert_eq!(ep.actions.len(), self.meta.horizon * 4, "episode length differs from the buffer's horizon");
-            assert_eq!(ep.obs.len(), (self.meta.horizon + 1) * self.meta.obs_size, "observation size differs from the buffer's");
+            assert_eq!(
+                ep.actions.len(),
+                self.meta.horizon * 4,
+                "episode length differs from the buffer's horizon"
+            );
+            assert_eq!(
+                ep.obs.len(),
+                (self.meta.horizon + 1) * self.meta.obs_size,
+                "observation size differs from the buffer's"
+            );
             if self.meta.stored_total == 0 {
                 self.meta.has_flags = ep.activated.is_some();
             }
-            assert_eq!(ep.activated.is_some(), self.meta.has_flags, "activation flags present in some episodes only");
+            assert_eq!(
+                ep.activated.is_some(),
+                self.meta.has_flags,
+                "activation flags present in some episodes only"
+            );
             let slot = if self.meta.len < self.meta.capacity {
                 self.meta.len += 1;
                 self.push_slot();
@@ -244,7 +273,8 @@ impl ReplayBuffer {
     fn push_slot(&mut self) {
         let (h, o) = (self.meta.horizon, self.meta.obs_size);
         self.obs.resize(self.obs.len() + (h + 1) * o, 0.0);
-        self.achieved.resize(self.achieved.len() + (h + 1) * GOAL_SIZE, 0.0);
+        self.achieved
+            .resize(self.achieved.len() + (h + 1) * GOAL_SIZE, 0.0);
         self.goals.resize(self.goals.len() + GOAL_SIZE, 0.0);
         self.actions.resize(self.actions.len() + h * 4, 0.0);
         if self.meta.has_flags {
@@ -255,7 +285,8 @@ impl ReplayBuffer {
     fn write_slot(&mut self, slot: usize, ep: &Episode) {
         let (h, o) = (self.meta.horizon, self.meta.obs_size);
         self.obs[slot * (h + 1) * o..(slot + 1) * (h + 1) * o].copy_from_slice(&ep.obs);
-        self.achieved[slot * (h + 1) * GOAL_SIZE..(slot + 1) * (h + 1) * GOAL_SIZE].copy_from_slice(&ep.achieved);
+        self.achieved[slot * (h + 1) * GOAL_SIZE..(slot + 1) * (h + 1) * GOAL_SIZE]
+            .copy_from_slice(&ep.achieved);
         self.goals[slot * GOAL_SIZE..(slot + 1) * GOAL_SIZE].copy_from_slice(&ep.goal);
         self.actions[slot * h * 4..(slot + 1) * h * 4].copy_from_slice(&ep.actions);
         if let Some(f) = &ep.activated {
@@ -263,7 +294,6 @@ impl ReplayBuffer {
         }
     }
 }
-
 
 impl ReplayBuffer {
     /// Adds the buffer's arrays to a checkpoint and returns its metadata.
@@ -277,7 +307,11 @@ impl ReplayBuffer {
     }
 
     /// Rebuilds a buffer saved by `save_into`, checking every array's length.
-    pub fn load_from(meta: BufferMeta, checkpoint: &Checkpoint, path: &Path) -> crate::error::Result<Self> {
+    pub fn load_from(
+        meta: BufferMeta,
+        checkpoint: &Checkpoint,
+        path: &Path,
+    ) -> crate::error::Result<Self> {
         let buffer = ReplayBuffer {
             meta,
             obs: checkpoint.f32(path, "replay.obs")?.to_vec(),
@@ -294,7 +328,10 @@ impl ReplayBuffer {
             && buffer.flags.len() == if meta.has_flags { n * (h + 1) } else { 0 }
             && n <= meta.capacity;
         if !sizes_ok {
-            return Err(crate::error::CoreError::Checkpoint { path: path.into(), message: "replay arrays do not match the buffer's sizes".into() });
+            return Err(crate::error::CoreError::Checkpoint {
+                path: path.into(),
+                message: "replay arrays do not match the buffer's sizes".into(),
+            });
         }
         Ok(buffer)
     }
@@ -319,13 +356,19 @@ impl EpisodeStore for ReplayBuffer {
         [self.achieved[s], self.achieved[s + 1], self.achieved[s + 2]]
     }
     fn goal(&self, e: usize) -> [f64; GOAL_SIZE] {
-        [self.goals[e * GOAL_SIZE], self.goals[e * GOAL_SIZE + 1], self.goals[e * GOAL_SIZE + 2]]
+        [
+            self.goals[e * GOAL_SIZE],
+            self.goals[e * GOAL_SIZE + 1],
+            self.goals[e * GOAL_SIZE + 2],
+        ]
     }
     fn action(&self, e: usize, t: usize) -> &[f32] {
         let s = (e * self.meta.horizon + t) * 4;
         &self.actions[s..s + 4]
     }
     fn activated(&self, e: usize, t: usize) -> Option<bool> {
-        self.meta.has_flags.then(|| self.flags[e * (self.meta.horizon + 1) + t])
+        self.meta
+            .has_flags
+            .then(|| self.flags[e * (self.meta.horizon + 1) + t])
     }
 }

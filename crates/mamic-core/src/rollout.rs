@@ -50,8 +50,19 @@ impl<E: GoalEnv> RolloutWorkers<E> {
     }
 
     /// The scene's batched reward with flags, as the replay buffer needs it.
-    pub fn compute_reward(&self, achieved: &[f64], desired: &[f64], flags: Option<&[bool]>) -> mamic_sim::Result<Vec<f64>> {
-        self.envs.compute_reward(achieved, desired, &RewardInfo { receptor_activated: flags })
+    pub fn compute_reward(
+        &self,
+        achieved: &[f64],
+        desired: &[f64],
+        flags: Option<&[bool]>,
+    ) -> mamic_sim::Result<Vec<f64>> {
+        self.envs.compute_reward(
+            achieved,
+            desired,
+            &RewardInfo {
+                receptor_activated: flags,
+            },
+        )
     }
 
     /// Runs one episode on every env (env i reset with `seeds[i]`). With `goals`, the
@@ -69,8 +80,11 @@ impl<E: GoalEnv> RolloutWorkers<E> {
         let n = self.envs.len();
         assert_eq!(seeds.len(), n, "one seed per environment");
         let obs_size = self.observation_size();
-        let starts = self.envs.reset_each(&seeds.iter().map(|&s| Some(s)).collect::<Vec<_>>());
-        let behaviour: Vec<[f64; GOAL_SIZE]> = starts.iter().map(|s| goals.choose(s, rng)).collect();
+        let starts = self
+            .envs
+            .reset_each(&seeds.iter().map(|&s| Some(s)).collect::<Vec<_>>());
+        let behaviour: Vec<[f64; GOAL_SIZE]> =
+            starts.iter().map(|s| goals.choose(s, rng)).collect();
         let goal_rows: Vec<f64> = behaviour.iter().flatten().copied().collect();
         let mut episodes: Vec<Episode> = starts
             .iter()
@@ -100,14 +114,23 @@ impl<E: GoalEnv> RolloutWorkers<E> {
                 }
             }
             if with_q {
-                q_sum += agent.q_values(&current_obs, &goal_rows, &actions).iter().map(|&q| q as f64).sum::<f64>();
+                q_sum += agent
+                    .q_values(&current_obs, &goal_rows, &actions)
+                    .iter()
+                    .map(|&q| q as f64)
+                    .sum::<f64>();
             }
-            let env_actions: Vec<[f64; 4]> = actions.chunks_exact(ACTION_SIZE).map(|a| [a[0] as f64, a[1] as f64, a[2] as f64, a[3] as f64]).collect();
+            let env_actions: Vec<[f64; 4]> = actions
+                .chunks_exact(ACTION_SIZE)
+                .map(|a| [a[0] as f64, a[1] as f64, a[2] as f64, a[3] as f64])
+                .collect();
             let steps = self.envs.step(&env_actions)?;
             current_obs.clear();
             for (i, (ep, step)) in episodes.iter_mut().zip(&steps).enumerate() {
-                ep.actions.extend_from_slice(&actions[i * ACTION_SIZE..(i + 1) * ACTION_SIZE]);
-                ep.obs.extend(step.obs.observation.iter().map(|&x| x as f32));
+                ep.actions
+                    .extend_from_slice(&actions[i * ACTION_SIZE..(i + 1) * ACTION_SIZE]);
+                ep.obs
+                    .extend(step.obs.observation.iter().map(|&x| x as f32));
                 ep.achieved.extend_from_slice(&step.obs.achieved_goal);
                 current_obs.extend_from_slice(&step.obs.observation);
                 if let Some(f) = step.info.receptor_activated {
@@ -121,18 +144,28 @@ impl<E: GoalEnv> RolloutWorkers<E> {
         }
         // Success at the last step, judged against the behaviour goal by the scene's own
         // reward (for the task's goal this is exactly `info.is_success`).
-        let last_achieved: Vec<f64> = episodes.iter().flat_map(|e| e.achieved[self.horizon * GOAL_SIZE..].to_vec()).collect();
+        let last_achieved: Vec<f64> = episodes
+            .iter()
+            .flat_map(|e| e.achieved[self.horizon * GOAL_SIZE..].to_vec())
+            .collect();
         for (ep, f) in episodes.iter_mut().zip(flags) {
             if !f.is_empty() {
                 ep.activated = Some(f);
             }
         }
-        let last_flags: Option<Vec<bool>> = episodes.iter().map(|e| e.activated.as_ref().map(|f| f[self.horizon])).collect();
+        let last_flags: Option<Vec<bool>> = episodes
+            .iter()
+            .map(|e| e.activated.as_ref().map(|f| f[self.horizon]))
+            .collect();
         let rewards = self.compute_reward(&last_achieved, &goal_rows, last_flags.as_deref())?;
         for (ep, r) in episodes.iter_mut().zip(rewards) {
             ep.success = r == 0.0;
         }
-        let mean_q = if with_q { q_sum / (n * self.horizon) as f64 } else { f64::NAN };
+        let mean_q = if with_q {
+            q_sum / (n * self.horizon) as f64
+        } else {
+            f64::NAN
+        };
         Ok(RolloutResult { episodes, mean_q })
     }
 }

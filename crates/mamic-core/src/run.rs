@@ -37,7 +37,9 @@ impl RunDir {
     /// Creates the directory (and parents) for a new run.
     pub fn create(path: &Path) -> Result<Self> {
         std::fs::create_dir_all(path).map_err(io_at(path))?;
-        Ok(RunDir { path: path.to_path_buf() })
+        Ok(RunDir {
+            path: path.to_path_buf(),
+        })
     }
 
     pub fn file(&self, name: &str) -> PathBuf {
@@ -54,21 +56,35 @@ impl RunDir {
         let metrics = self.file(METRICS_FILE);
         write_bytes_atomically(&metrics, csv(rows).as_bytes()).map_err(io_at(metrics))?;
         let curve = self.file(CURVE_FILE);
-        write_bytes_atomically(&curve, learning_curve_svg(rows, title).as_bytes()).map_err(io_at(curve))
+        write_bytes_atomically(&curve, learning_curve_svg(rows, title).as_bytes())
+            .map_err(io_at(curve))
     }
 }
 
 /// Trains until the config's epoch count, writing the run directory after every epoch.
-pub fn train<E: GoalEnv>(trainer: &mut Trainer<E>, dir: &RunDir, on_event: &mut dyn FnMut(RunEvent)) -> Result<()> {
-    let title = format!("{} on {} (seed {})", trainer.algo_name(), trainer.config().scene.name, trainer.config().run.seed);
+pub fn train<E: GoalEnv>(
+    trainer: &mut Trainer<E>,
+    dir: &RunDir,
+    on_event: &mut dyn FnMut(RunEvent),
+) -> Result<()> {
+    let title = format!(
+        "{} on {} (seed {})",
+        trainer.algo_name(),
+        trainer.config().scene.name,
+        trainer.config().run.seed
+    );
     // A resumed run may have been killed after its checkpoint but before its metrics.
     dir.write_metrics(&trainer.progress().metrics, &title)?;
     while !trainer.is_finished() {
         let row = trainer.train_epoch(&mut |report| on_event(RunEvent::Cycle(report)))?;
         // The checkpoint first: metrics never describe an epoch the checkpoint lacks.
-        trainer.checkpoint(CheckpointKind::Latest).save(&dir.file(LATEST_CHECKPOINT))?;
+        trainer
+            .checkpoint(CheckpointKind::Latest)
+            .save(&dir.file(LATEST_CHECKPOINT))?;
         if trainer.note_best() {
-            trainer.checkpoint(CheckpointKind::Best).save(&dir.file(BEST_CHECKPOINT))?;
+            trainer
+                .checkpoint(CheckpointKind::Best)
+                .save(&dir.file(BEST_CHECKPOINT))?;
         }
         dir.write_metrics(&trainer.progress().metrics, &title)?;
         on_event(RunEvent::Epoch(&row));
@@ -78,13 +94,23 @@ pub fn train<E: GoalEnv>(trainer: &mut Trainer<E>, dir: &RunDir, on_event: &mut 
 
 /// Opens a run directory's latest checkpoint for resuming: its config, and the loaded
 /// checkpoint to hand to `Trainer::from_checkpoint` once the environments are built.
-pub fn open_for_resume(dir: &Path) -> Result<(TrainConfig, crate::checkpoint::Checkpoint, PathBuf)> {
+pub fn open_for_resume(
+    dir: &Path,
+) -> Result<(TrainConfig, crate::checkpoint::Checkpoint, PathBuf)> {
     if !dir.is_dir() {
-        return Err(CoreError::Invalid(format!("--resume {}: no such run directory", dir.display())));
+        return Err(CoreError::Invalid(format!(
+            "--resume {}: no such run directory",
+            dir.display()
+        )));
     }
     let path = dir.join(LATEST_CHECKPOINT);
     if !path.exists() {
-        return Err(CoreError::Checkpoint { path, message: "missing: the run has not finished an epoch yet, so there is nothing to resume".into() });
+        return Err(CoreError::Checkpoint {
+            path,
+            message:
+                "missing: the run has not finished an epoch yet, so there is nothing to resume"
+                    .into(),
+        });
     }
     let (config, ck) = Trainer::<mamic_sim::FetchEnv>::config_of(&path)?;
     Ok((config, ck, path))
@@ -99,10 +125,16 @@ pub fn checkpoint_path(target: &Path) -> Result<PathBuf> {
                 return Ok(target.join(name));
             }
         }
-        return Err(CoreError::Checkpoint { path: target.into(), message: "the run directory holds no checkpoint".into() });
+        return Err(CoreError::Checkpoint {
+            path: target.into(),
+            message: "the run directory holds no checkpoint".into(),
+        });
     }
     if !target.exists() {
-        return Err(CoreError::Checkpoint { path: target.into(), message: "no such file".into() });
+        return Err(CoreError::Checkpoint {
+            path: target.into(),
+            message: "no such file".into(),
+        });
     }
     Ok(target.to_path_buf())
 }
@@ -112,5 +144,9 @@ pub fn checkpoint_path(target: &Path) -> Result<PathBuf> {
 /// depend on the thread count.
 pub fn scene_envs(config: &TrainConfig) -> VecEnv {
     let workers = config.worker_count();
-    VecEnv::new(&config.scene_config(), workers, workers.min(mamic_sim::vec_env::available_cores()))
+    VecEnv::new(
+        &config.scene_config(),
+        workers,
+        workers.min(mamic_sim::vec_env::available_cores()),
+    )
 }

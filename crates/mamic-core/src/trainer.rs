@@ -91,8 +91,14 @@ pub fn torch_device(name: &str) -> Result<tch::Device> {
         n if n.starts_with("cuda:") && tch::Cuda::is_available() => n[5..]
             .parse()
             .map(tch::Device::Cuda)
-            .map_err(|_| CoreError::Config { origin: "run.device".into(), message: format!("{n:?} is not cuda:N") }),
-        n => Err(CoreError::Config { origin: "run.device".into(), message: format!("{n:?} asked for, but libtorch sees no CUDA device") }),
+            .map_err(|_| CoreError::Config {
+                origin: "run.device".into(),
+                message: format!("{n:?} is not cuda:N"),
+            }),
+        n => Err(CoreError::Config {
+            origin: "run.device".into(),
+            message: format!("{n:?} asked for, but libtorch sees no CUDA device"),
+        }),
     }
 }
 
@@ -105,9 +111,18 @@ impl<E: GoalEnv> Trainer<E> {
         let workers = RolloutWorkers::new(envs);
         let obs_size = workers.observation_size();
         let mut net_rng = Rng::new(derive_seed(config.run.seed, STREAM_NETWORKS));
-        let agent = Ddpg::new(&config.ddpg, &config.normalizer, obs_size, &mut net_rng, device);
+        let agent = Ddpg::new(
+            &config.ddpg,
+            &config.normalizer,
+            obs_size,
+            &mut net_rng,
+            device,
+        );
         let buffer = ReplayBuffer::new(config.replay.buffer_size, workers.horizon(), obs_size);
-        let relabeler: Box<dyn GoalRelabeler> = Box::new(HerRelabeler { strategy: config.replay.strategy, probability: config.relabel_probability() });
+        let relabeler: Box<dyn GoalRelabeler> = Box::new(HerRelabeler {
+            strategy: config.replay.strategy,
+            probability: config.relabel_probability(),
+        });
         Ok(Trainer {
             rng: Rng::new(derive_seed(config.run.seed, STREAM_LEARNER)),
             config,
@@ -153,15 +168,27 @@ impl<E: GoalEnv> Trainer<E> {
 
     fn episode_seeds(&self, stream: u64, first: u64) -> Vec<u64> {
         let base = derive_seed(self.config.run.seed, stream);
-        (0..self.workers.len() as u64).map(|i| derive_seed(base, first + i)).collect()
+        (0..self.workers.len() as u64)
+            .map(|i| derive_seed(base, first + i))
+            .collect()
     }
 
     /// Runs one training round (one episode per worker), stores it and updates the
     /// normalisers from relabelled samples of it. Returns the successes.
     fn collect(&mut self) -> Result<usize> {
         let seeds = self.episode_seeds(STREAM_TRAIN_EPISODES, self.progress.train_episodes);
-        let exploration = Exploration { noise_eps: self.config.exploration.noise_eps, random_eps: self.config.exploration.random_eps };
-        let result = self.workers.run(&self.agent, &seeds, self.goals.as_mut(), Some(exploration), false, &mut self.rng)?;
+        let exploration = Exploration {
+            noise_eps: self.config.exploration.noise_eps,
+            random_eps: self.config.exploration.random_eps,
+        };
+        let result = self.workers.run(
+            &self.agent,
+            &seeds,
+            self.goals.as_mut(),
+            Some(exploration),
+            false,
+            &mut self.rng,
+        )?;
         let episodes = result.episodes;
         self.progress.train_episodes += episodes.len() as u64;
         self.progress.env_steps += (episodes.len() * self.workers.horizon()) as u64;
@@ -171,7 +198,13 @@ impl<E: GoalEnv> Trainer<E> {
         let workers = &self.workers;
         let reward = |a: &[f64], d: &[f64], f: Option<&[bool]>| workers.compute_reward(a, d, f);
         let samples = episodes.len() * self.workers.horizon();
-        let batch = sample_transitions(&EpisodeSlice::new(&episodes), samples, self.relabeler.as_mut(), &reward, &mut self.rng)?;
+        let batch = sample_transitions(
+            &EpisodeSlice::new(&episodes),
+            samples,
+            self.relabeler.as_mut(),
+            &reward,
+            &mut self.rng,
+        )?;
         self.agent.update_normalizers(&batch);
         Ok(episodes.iter().filter(|e| e.success).count())
     }
@@ -180,12 +213,26 @@ impl<E: GoalEnv> Trainer<E> {
     fn update(&mut self) -> Result<UpdateStats> {
         let workers = &self.workers;
         let reward = |a: &[f64], d: &[f64], f: Option<&[bool]>| workers.compute_reward(a, d, f);
-        let batch = sample_transitions(&self.buffer, self.config.ddpg.batch_size, self.relabeler.as_mut(), &reward, &mut self.rng)?;
+        let batch = sample_transitions(
+            &self.buffer,
+            self.config.ddpg.batch_size,
+            self.relabeler.as_mut(),
+            &reward,
+            &mut self.rng,
+        )?;
         let stats = self.agent.update(&batch);
         self.progress.updates += 1;
-        for (what, value) in [("critic loss", stats.critic_loss), ("actor loss", stats.actor_loss)] {
+        for (what, value) in [
+            ("critic loss", stats.critic_loss),
+            ("actor loss", stats.actor_loss),
+        ] {
             if !value.is_finite() {
-                return Err(CoreError::NonFinite { epoch: self.progress.epochs_done + 1, update: self.progress.updates as usize, what, value });
+                return Err(CoreError::NonFinite {
+                    epoch: self.progress.epochs_done + 1,
+                    update: self.progress.updates as usize,
+                    what,
+                    value,
+                });
             }
         }
         Ok(stats)
@@ -197,7 +244,14 @@ impl<E: GoalEnv> Trainer<E> {
         let (mut successes, mut episodes, mut q_sum) = (0usize, 0usize, 0.0);
         for _ in 0..rounds {
             let seeds = self.episode_seeds(STREAM_TEST_EPISODES, self.progress.test_episodes);
-            let result = self.workers.run(&self.agent, &seeds, &mut TaskGoals, None, true, &mut self.rng)?;
+            let result = self.workers.run(
+                &self.agent,
+                &seeds,
+                &mut TaskGoals,
+                None,
+                true,
+                &mut self.rng,
+            )?;
             self.progress.test_episodes += result.episodes.len() as u64;
             successes += result.episodes.iter().filter(|e| e.success).count();
             episodes += result.episodes.len();
@@ -239,7 +293,13 @@ impl<E: GoalEnv> Trainer<E> {
         let epoch_seconds = started.elapsed().as_secs_f64();
         self.progress.epochs_done += 1;
         self.progress.wall_seconds += epoch_seconds;
-        let mean = |sum: f64| if n_updates == 0 { f64::NAN } else { sum / n_updates as f64 };
+        let mean = |sum: f64| {
+            if n_updates == 0 {
+                f64::NAN
+            } else {
+                sum / n_updates as f64
+            }
+        };
         let row = MetricsRow {
             epoch: self.progress.epochs_done,
             env_steps: self.progress.env_steps,
@@ -258,8 +318,13 @@ impl<E: GoalEnv> Trainer<E> {
 
     /// True if the last epoch's test success is the best so far (ties count, as the baselines).
     pub fn note_best(&mut self) -> bool {
-        let Some(last) = self.progress.metrics.last() else { return false };
-        let better = self.progress.best_test_success.is_none_or(|b| last.test_success >= b);
+        let Some(last) = self.progress.metrics.last() else {
+            return false;
+        };
+        let better = self
+            .progress
+            .best_test_success
+            .is_none_or(|b| last.test_success >= b);
         if better {
             self.progress.best_test_success = Some(last.test_success);
         }
@@ -274,8 +339,14 @@ impl<E: GoalEnv> Trainer<E> {
         let mut buffer = None;
         if kind == CheckpointKind::Latest {
             ck.push("actor_target", Array::F32(self.agent.actor_target.to_vec()));
-            ck.push("critic_target", Array::F32(self.agent.critic_target.to_vec()));
-            for (name, adam) in [("actor_adam", &self.agent.actor_optimizer), ("critic_adam", &self.agent.critic_optimizer)] {
+            ck.push(
+                "critic_target",
+                Array::F32(self.agent.critic_target.to_vec()),
+            );
+            for (name, adam) in [
+                ("actor_adam", &self.agent.actor_optimizer),
+                ("critic_adam", &self.agent.critic_optimizer),
+            ] {
                 let (_, m, v) = adam.state();
                 ck.push(&format!("{name}.m"), Array::F32(m));
                 ck.push(&format!("{name}.v"), Array::F32(v));
@@ -303,22 +374,34 @@ impl<E: GoalEnv> Trainer<E> {
     /// The config stored in a checkpoint file (to rebuild its environments first).
     pub fn config_of(path: &Path) -> Result<(TrainConfig, Checkpoint)> {
         let ck = Checkpoint::load(path)?;
-        let meta: CheckpointMeta = serde_json::from_value(ck.meta.clone())
-            .map_err(|e| CoreError::Checkpoint { path: path.into(), message: format!("bad metadata: {e}") })?;
+        let meta: CheckpointMeta =
+            serde_json::from_value(ck.meta.clone()).map_err(|e| CoreError::Checkpoint {
+                path: path.into(),
+                message: format!("bad metadata: {e}"),
+            })?;
         Ok((meta.config, ck))
     }
 
     /// Rebuilds a trainer from a checkpoint: the whole training state from a Latest one,
     /// the policy (for evaluation) from a Best one.
     pub fn from_checkpoint(ck: &Checkpoint, path: &Path, envs: VecEnv<E>) -> Result<Self> {
-        let bad = |message: String| CoreError::Checkpoint { path: path.into(), message };
-        let meta: CheckpointMeta = serde_json::from_value(ck.meta.clone()).map_err(|e| bad(format!("bad metadata: {e}")))?;
+        let bad = |message: String| CoreError::Checkpoint {
+            path: path.into(),
+            message,
+        };
+        let meta: CheckpointMeta = serde_json::from_value(ck.meta.clone())
+            .map_err(|e| bad(format!("bad metadata: {e}")))?;
         let mut trainer = Trainer::new(meta.config.clone(), envs)?;
         if meta.obs_normalizer.size() != trainer.agent.obs_size() {
-            return Err(bad(format!("observation size {} does not match the scene's {}", meta.obs_normalizer.size(), trainer.agent.obs_size())));
+            return Err(bad(format!(
+                "observation size {} does not match the scene's {}",
+                meta.obs_normalizer.size(),
+                trainer.agent.obs_size()
+            )));
         }
         let agent = &mut trainer.agent;
-        let loaded = agent.actor.load(ck.f32(path, "actor")?) && agent.critic.load(ck.f32(path, "critic")?);
+        let loaded =
+            agent.actor.load(ck.f32(path, "actor")?) && agent.critic.load(ck.f32(path, "critic")?);
         if !loaded {
             return Err(bad("network sizes do not match the config".into()));
         }
@@ -328,11 +411,21 @@ impl<E: GoalEnv> Trainer<E> {
         trainer.rng = Rng::from_state(meta.rng);
         if let Some(buffer) = meta.buffer {
             let agent = &mut trainer.agent;
-            let targets = agent.actor_target.load(ck.f32(path, "actor_target")?) && agent.critic_target.load(ck.f32(path, "critic_target")?);
-            let adams = agent.actor_optimizer.restore(meta.actor_adam_steps, ck.f32(path, "actor_adam.m")?, ck.f32(path, "actor_adam.v")?)
-                && agent.critic_optimizer.restore(meta.critic_adam_steps, ck.f32(path, "critic_adam.m")?, ck.f32(path, "critic_adam.v")?);
+            let targets = agent.actor_target.load(ck.f32(path, "actor_target")?)
+                && agent.critic_target.load(ck.f32(path, "critic_target")?);
+            let adams = agent.actor_optimizer.restore(
+                meta.actor_adam_steps,
+                ck.f32(path, "actor_adam.m")?,
+                ck.f32(path, "actor_adam.v")?,
+            ) && agent.critic_optimizer.restore(
+                meta.critic_adam_steps,
+                ck.f32(path, "critic_adam.m")?,
+                ck.f32(path, "critic_adam.v")?,
+            );
             if !(targets && adams) {
-                return Err(bad("target or optimiser sizes do not match the networks".into()));
+                return Err(bad(
+                    "target or optimiser sizes do not match the networks".into()
+                ));
             }
             trainer.buffer = ReplayBuffer::load_from(buffer, ck, path)?;
         }

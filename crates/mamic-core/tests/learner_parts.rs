@@ -38,8 +38,18 @@ fn batch_of(rewards: f64, rows: usize, obs_size: usize) -> TransitionBatch {
 #[test]
 fn critic_targets_are_clipped_to_minus_fifty_and_zero() {
     let config = TrainConfig::default();
-    let mut agent = Ddpg::new(&config.ddpg, &config.normalizer, 3, &mut Rng::new(2), tch::Device::Cpu);
-    assert!((agent.return_floor() + 50.0).abs() < 1e-9, "floor {}", agent.return_floor());
+    let mut agent = Ddpg::new(
+        &config.ddpg,
+        &config.normalizer,
+        3,
+        &mut Rng::new(2),
+        tch::Device::Cpu,
+    );
+    assert!(
+        (agent.return_floor() + 50.0).abs() < 1e-9,
+        "floor {}",
+        agent.return_floor()
+    );
     // Push the target critic's output bias far up, then far down.
     let mut params = agent.critic_target.to_vec();
     let last = params.len() - 1;
@@ -47,7 +57,11 @@ fn critic_targets_are_clipped_to_minus_fifty_and_zero() {
         params[last] = bias;
         assert!(agent.critic_target.load(&params));
         let y = agent.targets(&batch_of(reward, 16, 3));
-        assert!(y.iter().all(|&v| (v as f64 - expected).abs() < 1e-4), "bias {bias}: targets {:?}", &y[..4]);
+        assert!(
+            y.iter().all(|&v| (v as f64 - expected).abs() < 1e-4),
+            "bias {bias}: targets {:?}",
+            &y[..4]
+        );
     }
     // In range, y = r + gamma Q'.
     params[last] = -10.0;
@@ -74,20 +88,40 @@ fn checkpoint_files_round_trip_and_detect_damage() {
     let err = Checkpoint::load(&path).unwrap_err().to_string();
     assert!(err.contains("a.mamic") && err.contains("checksum"), "{err}");
     std::fs::write(&path, &bytes[..bytes.len() / 3]).unwrap();
-    assert!(Checkpoint::load(&path).unwrap_err().to_string().contains("checksum"));
-    let err = Checkpoint::load(&dir.join("missing.mamic")).unwrap_err().to_string();
-    assert!(err.contains("missing.mamic") && err.contains("no such file"), "{err}");
+    assert!(Checkpoint::load(&path)
+        .unwrap_err()
+        .to_string()
+        .contains("checksum"));
+    let err = Checkpoint::load(&dir.join("missing.mamic"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("missing.mamic") && err.contains("no such file"),
+        "{err}"
+    );
     std::fs::write(&path, b"not a checkpoint at all, just text").unwrap();
-    assert!(Checkpoint::load(&path).unwrap_err().to_string().contains("bad magic"));
+    assert!(Checkpoint::load(&path)
+        .unwrap_err()
+        .to_string()
+        .contains("bad magic"));
 }
 
 #[test]
 fn config_errors_name_the_field() {
-    let err = TrainConfig::from_toml("[ddpg]\nbatch_sise = 3\n", "my.toml").unwrap_err().to_string();
-    assert!(err.contains("my.toml") && err.contains("batch_sise"), "{err}");
-    let err = TrainConfig::from_toml("[ddpg]\nbatch_size = \"big\"\n", "my.toml").unwrap_err().to_string();
+    let err = TrainConfig::from_toml("[ddpg]\nbatch_sise = 3\n", "my.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("my.toml") && err.contains("batch_sise"),
+        "{err}"
+    );
+    let err = TrainConfig::from_toml("[ddpg]\nbatch_size = \"big\"\n", "my.toml")
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("batch_size"), "{err}");
-    let err = TrainConfig::from_toml("[ddpg]\ngamma = 1.5\n", "my.toml").unwrap_err().to_string();
+    let err = TrainConfig::from_toml("[ddpg]\ngamma = 1.5\n", "my.toml")
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("ddpg.gamma") && err.contains("1.5"), "{err}");
     let mut c = TrainConfig::default();
     let err = c.set("ddpg.nope=1").unwrap_err().to_string();
@@ -98,7 +132,10 @@ fn config_errors_name_the_field() {
     c.set("algo=ddpg").unwrap();
     assert_eq!((c.ddpg.batch_size, c.algo), (512, Algo::Ddpg));
     // A written config reads back as the same config.
-    assert_eq!(TrainConfig::from_toml(&c.to_toml(), "round trip").unwrap(), c);
+    assert_eq!(
+        TrainConfig::from_toml(&c.to_toml(), "round trip").unwrap(),
+        c
+    );
 }
 
 fn tempdir(name: &str) -> std::path::PathBuf {
@@ -109,7 +146,21 @@ fn tempdir(name: &str) -> std::path::PathBuf {
 }
 
 fn without_wall_clock(rows: &[mamic_core::metrics::MetricsRow]) -> Vec<String> {
-    rows.iter().map(|r| format!("{} {} {} {} {} {} {} {}", r.epoch, r.env_steps, r.updates, r.test_success, r.train_success, r.mean_q, r.actor_loss, r.critic_loss)).collect()
+    rows.iter()
+        .map(|r| {
+            format!(
+                "{} {} {} {} {} {} {} {}",
+                r.epoch,
+                r.env_steps,
+                r.updates,
+                r.test_success,
+                r.train_success,
+                r.mean_q,
+                r.actor_loss,
+                r.critic_loss
+            )
+        })
+        .collect()
 }
 
 #[test]
@@ -135,7 +186,10 @@ fn same_seed_same_metrics_and_resume_equals_uninterrupted() {
     let path = dir.join("latest.mamic");
     let mut first = Trainer::new(config.clone(), point_mass_envs(2)).unwrap();
     first.train_epoch(&mut |_| {}).unwrap();
-    first.checkpoint(CheckpointKind::Latest).save(&path).unwrap();
+    first
+        .checkpoint(CheckpointKind::Latest)
+        .save(&path)
+        .unwrap();
     drop(first);
     let ck = Checkpoint::load(&path).unwrap();
     let mut resumed = Trainer::from_checkpoint(&ck, &path, point_mass_envs(2)).unwrap();
@@ -154,12 +208,26 @@ fn a_non_finite_loss_stops_training_and_keeps_the_last_good_checkpoint() {
     config.schedule.cycles_per_epoch = 2;
     let mut trainer = Trainer::new(config, point_mass_envs(2)).unwrap();
     trainer.train_epoch(&mut |_| {}).unwrap();
-    trainer.checkpoint(CheckpointKind::Latest).save(&run_dir.file(mamic_core::run::LATEST_CHECKPOINT)).unwrap();
+    trainer
+        .checkpoint(CheckpointKind::Latest)
+        .save(&run_dir.file(mamic_core::run::LATEST_CHECKPOINT))
+        .unwrap();
     let good = std::fs::read(run_dir.file(mamic_core::run::LATEST_CHECKPOINT)).unwrap();
     // Poison the critic: every parameter NaN, so the next loss is NaN.
     let poisoned = vec![f32::NAN; trainer.agent().critic.to_vec().len()];
     trainer.agent_mut().critic.load(&poisoned);
-    let err = mamic_core::run::train(&mut trainer, &run_dir, &mut |_| {}).unwrap_err().to_string();
-    assert!(err.contains("not finite") && err.contains("epoch 2") && err.contains("last good checkpoint"), "{err}");
-    assert_eq!(std::fs::read(run_dir.file(mamic_core::run::LATEST_CHECKPOINT)).unwrap(), good, "the checkpoint of epoch 1 is untouched");
+    let err = mamic_core::run::train(&mut trainer, &run_dir, &mut |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("not finite")
+            && err.contains("epoch 2")
+            && err.contains("last good checkpoint"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read(run_dir.file(mamic_core::run::LATEST_CHECKPOINT)).unwrap(),
+        good,
+        "the checkpoint of epoch 1 is untouched"
+    );
 }

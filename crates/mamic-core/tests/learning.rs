@@ -13,7 +13,12 @@ fn final_success(algo: Algo, seed: u64) -> Vec<f64> {
     while !trainer.is_finished() {
         trainer.train_epoch(&mut |_| {}).unwrap();
     }
-    trainer.progress().metrics.iter().map(|r| r.test_success).collect()
+    trainer
+        .progress()
+        .metrics
+        .iter()
+        .map(|r| r.test_success)
+        .collect()
 }
 
 #[test]
@@ -21,6 +26,12 @@ fn her_solves_the_point_mass_and_plain_ddpg_does_not() {
     let her = final_success(Algo::Her, 1);
     let ddpg = final_success(Algo::Ddpg, 1);
     eprintln!("test success per epoch: HER {her:?}, DDPG {ddpg:?}");
-    assert!(*her.last().unwrap() >= 0.8, "HER should solve the point mass: {her:?}");
-    assert!(ddpg.iter().all(|&s| s <= 0.3), "plain DDPG should stay near the floor: {ddpg:?}");
+    assert!(
+        *her.last().unwrap() >= 0.8,
+        "HER should solve the point mass: {her:?}"
+    );
+    assert!(
+        ddpg.iter().all(|&s| s <= 0.3),
+        "plain DDPG should stay near the floor: {ddpg:?}"
+    );
 }

@@ -8,7 +8,9 @@ use mamic_sim::scene::SceneParams;
 use mamic_sim::vec_env::VecEnv;
 use mamic_sim::{AirGoals, FetchEnv, GoalEnv, GoalObs, RewardInfo, SceneConfig, SceneKind};
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyArray3, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use numpy::{
+    IntoPyArray, PyArray1, PyArray3, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods,
+};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
@@ -25,30 +27,67 @@ fn scene_config(scene: &str, air_goals: &str) -> PyResult<SceneConfig> {
 
 /// Reads a float array (float32 or float64, any layout) of exactly `shape`.
 fn float_array(value: &Bound<'_, PyAny>, shape: &[usize], what: &str) -> PyResult<Vec<f64>> {
-    let shape_text = format!("({})", shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ") + if shape.len() == 1 { "," } else { "" });
-    let (got_shape, values): (Vec<usize>, Vec<f64>) = if let Ok(a) = value.extract::<PyReadonlyArrayDyn<'_, f64>>() {
-        (a.shape().to_vec(), a.as_array().iter().copied().collect())
-    } else if let Ok(a) = value.extract::<PyReadonlyArrayDyn<'_, f32>>() {
-        (a.shape().to_vec(), a.as_array().iter().map(|&x| x as f64).collect())
-    } else if let Ok(v) = value.extract::<Vec<f64>>() {
-        (vec![v.len()], v)
-    } else {
-        let type_name = value.get_type().name().map(|n| n.to_string()).unwrap_or_default();
-        let dtype = value.getattr("dtype").map(|d| d.to_string()).unwrap_or(type_name);
-        return Err(PyValueError::new_err(format!("{what} must be a float32 or float64 array of shape {shape_text}; got {dtype}")));
-    };
+    let shape_text = format!(
+        "({})",
+        shape
+            .iter()
+            .map(|d| d.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+            + if shape.len() == 1 { "," } else { "" }
+    );
+    let (got_shape, values): (Vec<usize>, Vec<f64>) =
+        if let Ok(a) = value.extract::<PyReadonlyArrayDyn<'_, f64>>() {
+            (a.shape().to_vec(), a.as_array().iter().copied().collect())
+        } else if let Ok(a) = value.extract::<PyReadonlyArrayDyn<'_, f32>>() {
+            (
+                a.shape().to_vec(),
+                a.as_array().iter().map(|&x| x as f64).collect(),
+            )
+        } else if let Ok(v) = value.extract::<Vec<f64>>() {
+            (vec![v.len()], v)
+        } else {
+            let type_name = value
+                .get_type()
+                .name()
+                .map(|n| n.to_string())
+                .unwrap_or_default();
+            let dtype = value
+                .getattr("dtype")
+                .map(|d| d.to_string())
+                .unwrap_or(type_name);
+            return Err(PyValueError::new_err(format!(
+                "{what} must be a float32 or float64 array of shape {shape_text}; got {dtype}"
+            )));
+        };
     if got_shape != shape {
-        return Err(PyValueError::new_err(format!("{what} must have shape {shape_text}; got shape {got_shape:?}")));
+        return Err(PyValueError::new_err(format!(
+            "{what} must have shape {shape_text}; got shape {got_shape:?}"
+        )));
     }
     if let Some(i) = values.iter().position(|x| !x.is_finite()) {
-        return Err(PyValueError::new_err(format!("{what} must be finite; element {i} is {}", values[i])));
+        return Err(PyValueError::new_err(format!(
+            "{what} must be finite; element {i} is {}",
+            values[i]
+        )));
     }
     Ok(values)
 }
 
 /// (observation, achieved_goal, desired_goal) as numpy float64 arrays.
-fn obs_arrays<'py>(py: Python<'py>, obs: &GoalObs) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
-    (PyArray1::from_slice(py, &obs.observation), PyArray1::from_slice(py, &obs.achieved_goal), PyArray1::from_slice(py, &obs.desired_goal))
+fn obs_arrays<'py>(
+    py: Python<'py>,
+    obs: &GoalObs,
+) -> (
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+) {
+    (
+        PyArray1::from_slice(py, &obs.observation),
+        PyArray1::from_slice(py, &obs.achieved_goal),
+        PyArray1::from_slice(py, &obs.desired_goal),
+    )
 }
 
 /// Geometry a front end needs to build observation and goal spaces.
@@ -79,7 +118,14 @@ impl PyEnv {
     #[pyo3(signature = (scene, air_goals = "half", width = 480, height = 360))]
     fn new(scene: &str, air_goals: &str, width: u32, height: u32) -> PyResult<Self> {
         let env = FetchEnv::new(scene_config(scene, air_goals)?);
-        Ok(PyEnv { env, render: RenderOptions { width, height, ..RenderOptions::default() } })
+        Ok(PyEnv {
+            env,
+            render: RenderOptions {
+                width,
+                height,
+                ..RenderOptions::default()
+            },
+        })
     }
 
     fn info(&self) -> SceneInfo {
@@ -96,18 +142,31 @@ impl PyEnv {
 
     /// Returns (observation, achieved_goal, desired_goal, reward, terminated, truncated,
     /// is_success, receptor_activated or None).
-    fn step<'py>(&mut self, py: Python<'py>, action: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyTuple>> {
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyTuple>> {
         let a = float_array(action, &[ACTION_SIZE], "action")?;
-        let step = self.env.step(&a).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        let step = self
+            .env
+            .step(&a)
+            .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
         let (o, ag, dg) = obs_arrays(py, &step.obs);
         let items: [Bound<'py, PyAny>; 8] = [
             o.into_any(),
             ag.into_any(),
             dg.into_any(),
             step.reward.into_pyobject(py)?.into_any(),
-            pyo3::types::PyBool::new(py, step.terminated).to_owned().into_any(),
-            pyo3::types::PyBool::new(py, step.truncated).to_owned().into_any(),
-            pyo3::types::PyBool::new(py, step.info.is_success).to_owned().into_any(),
+            pyo3::types::PyBool::new(py, step.terminated)
+                .to_owned()
+                .into_any(),
+            pyo3::types::PyBool::new(py, step.truncated)
+                .to_owned()
+                .into_any(),
+            pyo3::types::PyBool::new(py, step.info.is_success)
+                .to_owned()
+                .into_any(),
             step.info.receptor_activated.into_pyobject(py)?.into_any(),
         ];
         PyTuple::new(py, items)
@@ -142,11 +201,17 @@ impl PyVecEnv {
     fn stacked<'py>(&self, py: Python<'py>, obs: &[GoalObs]) -> PyResult<[Bound<'py, PyAny>; 3]> {
         let n = obs.len();
         let size = self.envs.observation_size();
-        let o: Vec<f64> = obs.iter().flat_map(|g| g.observation.iter().copied()).collect();
+        let o: Vec<f64> = obs
+            .iter()
+            .flat_map(|g| g.observation.iter().copied())
+            .collect();
         let a: Vec<f64> = obs.iter().flat_map(|g| g.achieved_goal).collect();
         let d: Vec<f64> = obs.iter().flat_map(|g| g.desired_goal).collect();
         let to2 = |v: Vec<f64>, cols: usize| -> PyResult<Bound<'py, PyAny>> {
-            Ok(Array2::from_shape_vec((n, cols), v).map_err(value_error)?.into_pyarray(py).into_any())
+            Ok(Array2::from_shape_vec((n, cols), v)
+                .map_err(value_error)?
+                .into_pyarray(py)
+                .into_any())
         };
         Ok([to2(o, size)?, to2(a, 3)?, to2(d, 3)?])
     }
@@ -160,8 +225,18 @@ impl PyVecEnv {
         if num_envs == 0 {
             return Err(PyValueError::new_err("num_envs must be at least 1"));
         }
-        let threads = if threads == 0 { mamic_sim::vec_env::available_cores() } else { threads };
-        Ok(PyVecEnv { envs: VecEnv::new(&scene_config(scene, air_goals)?, num_envs, threads.min(num_envs)) })
+        let threads = if threads == 0 {
+            mamic_sim::vec_env::available_cores()
+        } else {
+            threads
+        };
+        Ok(PyVecEnv {
+            envs: VecEnv::new(
+                &scene_config(scene, air_goals)?,
+                num_envs,
+                threads.min(num_envs),
+            ),
+        })
     }
 
     fn info(&self) -> SceneInfo {
@@ -176,43 +251,80 @@ impl PyVecEnv {
     }
 
     /// Resets the envs whose mask entry is true; returns the stacked observations of all.
-    fn reset_done<'py>(&mut self, py: Python<'py>, mask: Vec<bool>) -> PyResult<Bound<'py, PyTuple>> {
+    fn reset_done<'py>(
+        &mut self,
+        py: Python<'py>,
+        mask: Vec<bool>,
+    ) -> PyResult<Bound<'py, PyTuple>> {
         if mask.len() != self.envs.len() {
-            return Err(PyValueError::new_err(format!("mask must have {} entries; got {}", self.envs.len(), mask.len())));
+            return Err(PyValueError::new_err(format!(
+                "mask must have {} entries; got {}",
+                self.envs.len(),
+                mask.len()
+            )));
         }
-        let obs: Vec<GoalObs> = (0..mask.len()).map(|i| if mask[i] { self.envs.reset_one(i, None) } else { self.envs.envs()[i].observe() }).collect();
+        let obs: Vec<GoalObs> = (0..mask.len())
+            .map(|i| {
+                if mask[i] {
+                    self.envs.reset_one(i, None)
+                } else {
+                    self.envs.envs()[i].observe()
+                }
+            })
+            .collect();
         PyTuple::new(py, self.stacked(py, &obs)?)
     }
 
     /// Reseeds env i with derive_seed(seed, i) and resets it.
     fn reset_seeded<'py>(&mut self, py: Python<'py>, seed: u64) -> PyResult<Bound<'py, PyTuple>> {
-        let obs: Vec<GoalObs> = (0..self.envs.len()).map(|i| self.envs.reset_one(i, Some(derive_seed(seed, i as u64)))).collect();
+        let obs: Vec<GoalObs> = (0..self.envs.len())
+            .map(|i| self.envs.reset_one(i, Some(derive_seed(seed, i as u64))))
+            .collect();
         PyTuple::new(py, self.stacked(py, &obs)?)
     }
 
     /// Steps every env with actions (N, 4), the GIL released while physics runs. Returns
     /// (observation, achieved_goal, desired_goal, reward, terminated, truncated,
     /// is_success, receptor_activated or None), all (N, ...) arrays.
-    fn step<'py>(&mut self, py: Python<'py>, actions: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyTuple>> {
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyTuple>> {
         let n = self.envs.len();
         let flat = float_array(actions, &[n, ACTION_SIZE], "actions")?;
-        let rows: Vec<[f64; 4]> = flat.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect();
+        let rows: Vec<[f64; 4]> = flat
+            .chunks_exact(4)
+            .map(|c| [c[0], c[1], c[2], c[3]])
+            .collect();
         let envs = &mut self.envs;
-        let steps = py.detach(|| envs.step(&rows)).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        let steps = py
+            .detach(|| envs.step(&rows))
+            .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
         let obs: Vec<GoalObs> = steps.iter().map(|s| s.obs.clone()).collect();
         let [o, a, d] = self.stacked(py, &obs)?;
         let reward: Vec<f64> = steps.iter().map(|s| s.reward).collect();
         let terminated: Vec<bool> = steps.iter().map(|s| s.terminated).collect();
         let truncated: Vec<bool> = steps.iter().map(|s| s.truncated).collect();
         let success: Vec<bool> = steps.iter().map(|s| s.info.is_success).collect();
-        let activated: Option<Vec<bool>> = steps.iter().map(|s| s.info.receptor_activated).collect();
+        let activated: Option<Vec<bool>> =
+            steps.iter().map(|s| s.info.receptor_activated).collect();
         let activated = match activated {
             Some(v) => v.into_pyarray(py).into_any(),
             None => py.None().into_bound(py),
         };
         PyTuple::new(
             py,
-            [o, a, d, reward.into_pyarray(py).into_any(), terminated.into_pyarray(py).into_any(), truncated.into_pyarray(py).into_any(), success.into_pyarray(py).into_any(), activated],
+            [
+                o,
+                a,
+                d,
+                reward.into_pyarray(py).into_any(),
+                terminated.into_pyarray(py).into_any(),
+                truncated.into_pyarray(py).into_any(),
+                success.into_pyarray(py).into_any(),
+                activated,
+            ],
         )
     }
 
@@ -234,9 +346,16 @@ fn compute_reward<'py>(
 ) -> PyResult<Bound<'py, PyAny>> {
     let kind = SceneKind::from_name(scene).map_err(value_error)?;
     let threshold = SceneParams::for_config(&SceneConfig::new(kind)).distance_threshold;
-    let shape: Vec<usize> = achieved_goal.getattr("shape").and_then(|s| s.extract()).unwrap_or_else(|_| vec![3]);
+    let shape: Vec<usize> = achieved_goal
+        .getattr("shape")
+        .and_then(|s| s.extract())
+        .unwrap_or_else(|_| vec![3]);
     let single = shape.len() == 1;
-    let rows = if single { 1 } else { shape.first().copied().unwrap_or(0) };
+    let rows = if single {
+        1
+    } else {
+        shape.first().copied().unwrap_or(0)
+    };
     let want: Vec<usize> = if single { vec![3] } else { vec![rows, 3] };
     let achieved = float_array(achieved_goal, &want, "achieved_goal")?;
     let desired = float_array(desired_goal, &want, "desired_goal")?;
@@ -246,12 +365,24 @@ fn compute_reward<'py>(
         Some(f) => Some(if let Ok(b) = f.extract::<bool>() {
             vec![b; rows]
         } else {
-            let v: Vec<bool> = f.call_method0("tolist").and_then(|l| l.extract()).or_else(|_| f.extract())?;
+            let v: Vec<bool> = f
+                .call_method0("tolist")
+                .and_then(|l| l.extract())
+                .or_else(|_| f.extract())?;
             v
         }),
     };
-    let info = RewardInfo { receptor_activated: flags.as_deref() };
-    let rewards = compute_reward_batch(threshold, kind == SceneKind::Receptor, &achieved, &desired, &info).map_err(value_error)?;
+    let info = RewardInfo {
+        receptor_activated: flags.as_deref(),
+    };
+    let rewards = compute_reward_batch(
+        threshold,
+        kind == SceneKind::Receptor,
+        &achieved,
+        &desired,
+        &info,
+    )
+    .map_err(value_error)?;
     if single {
         Ok(rewards[0].into_pyobject(py)?.into_any())
     } else {

@@ -97,7 +97,11 @@ impl ArmModel {
             path: path.to_path_buf(),
             reason: e.to_string(),
         })?;
-        Parser { robot: &robot, path }.parse()
+        Parser {
+            robot: &robot,
+            path,
+        }
+        .parse()
     }
 
     /// How far the fingertips reach past the grip point along the approach axis (m):
@@ -108,9 +112,14 @@ impl ArmModel {
             let half = match s.kind {
                 ShapeKind::Box { half_extents } => half_extents[0] as f64,
                 ShapeKind::Sphere { radius } => radius as f64,
-                ShapeKind::Cylinder { radius, half_height } | ShapeKind::Capsule { radius, half_height } => {
-                    (radius + half_height) as f64
+                ShapeKind::Cylinder {
+                    radius,
+                    half_height,
                 }
+                | ShapeKind::Capsule {
+                    radius,
+                    half_height,
+                } => (radius + half_height) as f64,
             };
             centre + half
         };
@@ -150,7 +159,11 @@ impl Parser<'_> {
     }
 
     fn child_joints(&self, parent: &str) -> Vec<&urdf_rs::Joint> {
-        self.robot.joints.iter().filter(|j| j.parent.link == parent).collect()
+        self.robot
+            .joints
+            .iter()
+            .filter(|j| j.parent.link == parent)
+            .collect()
     }
 
     fn shapes(&self, link: &urdf_rs::Link) -> Result<Vec<LinkShape>> {
@@ -158,34 +171,50 @@ impl Parser<'_> {
             .iter()
             .map(|c| {
                 let element = format!("<link name=\"{}\"><collision>", link.name);
-                let kind = match &c.geometry {
-                    urdf_rs::Geometry::Box { size } => ShapeKind::Box {
-                        half_extents: [size[0] as f32 / 2.0, size[1] as f32 / 2.0, size[2] as f32 / 2.0],
-                    },
-                    urdf_rs::Geometry::Cylinder { radius, length } => ShapeKind::Cylinder {
-                        radius: *radius as f32,
-                        half_height: *length as f32 / 2.0,
-                    },
-                    urdf_rs::Geometry::Capsule { radius, length } => ShapeKind::Capsule {
-                        radius: *radius as f32,
-                        half_height: *length as f32 / 2.0,
-                    },
-                    urdf_rs::Geometry::Sphere { radius } => ShapeKind::Sphere { radius: *radius as f32 },
-                    urdf_rs::Geometry::Mesh { .. } => {
-                        return Err(self.invalid(element, "mesh geometry is not supported; use box, cylinder, capsule or sphere"))
-                    }
-                };
+                let kind =
+                    match &c.geometry {
+                        urdf_rs::Geometry::Box { size } => ShapeKind::Box {
+                            half_extents: [
+                                size[0] as f32 / 2.0,
+                                size[1] as f32 / 2.0,
+                                size[2] as f32 / 2.0,
+                            ],
+                        },
+                        urdf_rs::Geometry::Cylinder { radius, length } => ShapeKind::Cylinder {
+                            radius: *radius as f32,
+                            half_height: *length as f32 / 2.0,
+                        },
+                        urdf_rs::Geometry::Capsule { radius, length } => ShapeKind::Capsule {
+                            radius: *radius as f32,
+                            half_height: *length as f32 / 2.0,
+                        },
+                        urdf_rs::Geometry::Sphere { radius } => ShapeKind::Sphere {
+                            radius: *radius as f32,
+                        },
+                        urdf_rs::Geometry::Mesh { .. } => return Err(self.invalid(
+                            element,
+                            "mesh geometry is not supported; use box, cylinder, capsule or sphere",
+                        )),
+                    };
                 let dims_ok = match kind {
                     ShapeKind::Box { half_extents } => half_extents.iter().all(|h| *h > 0.0),
-                    ShapeKind::Cylinder { radius, half_height } | ShapeKind::Capsule { radius, half_height } => {
-                        radius > 0.0 && half_height >= 0.0
+                    ShapeKind::Cylinder {
+                        radius,
+                        half_height,
                     }
+                    | ShapeKind::Capsule {
+                        radius,
+                        half_height,
+                    } => radius > 0.0 && half_height >= 0.0,
                     ShapeKind::Sphere { radius } => radius > 0.0,
                 };
                 if !dims_ok {
                     return Err(self.invalid(element, "shape dimensions must be positive"));
                 }
-                Ok(LinkShape { origin: pose(&c.origin), kind })
+                Ok(LinkShape {
+                    origin: pose(&c.origin),
+                    kind,
+                })
             })
             .collect()
     }
@@ -195,14 +224,20 @@ impl Parser<'_> {
         if mass.is_finite() && mass > 0.0 {
             Ok(mass)
         } else {
-            Err(self.invalid(format!("<link name=\"{}\"><inertial><mass>", link.name), format!("mass must be positive, got {mass}")))
+            Err(self.invalid(
+                format!("<link name=\"{}\"><inertial><mass>", link.name),
+                format!("mass must be positive, got {mass}"),
+            ))
         }
     }
 
     fn parse(&self) -> Result<ArmModel> {
         let base = self.link(BASE_LINK)?;
-        let mut base_shapes: Vec<(String, LinkShape)> =
-            self.shapes(base)?.into_iter().map(|s| (BASE_LINK.to_string(), s)).collect();
+        let mut base_shapes: Vec<(String, LinkShape)> = self
+            .shapes(base)?
+            .into_iter()
+            .map(|s| (BASE_LINK.to_string(), s))
+            .collect();
 
         // Walk the serial chain: fixed joints fold into the next origin, revolute joints are DoFs.
         let mut chain: Vec<ChainJoint> = Vec::new();
@@ -212,8 +247,18 @@ impl Parser<'_> {
             let joints = self.child_joints(&current);
             let joint = match joints.as_slice() {
                 [j] => *j,
-                [] => return Err(self.invalid(format!("<link name=\"{current}\">"), format!("the chain from {BASE_LINK} never reaches {GRIPPER_LINK}"))),
-                _ => return Err(self.invalid(format!("<link name=\"{current}\">"), "the arm must be a serial chain: more than one child joint")),
+                [] => {
+                    return Err(self.invalid(
+                        format!("<link name=\"{current}\">"),
+                        format!("the chain from {BASE_LINK} never reaches {GRIPPER_LINK}"),
+                    ))
+                }
+                _ => {
+                    return Err(self.invalid(
+                        format!("<link name=\"{current}\">"),
+                        "the arm must be a serial chain: more than one child joint",
+                    ))
+                }
             };
             let element = format!("<joint name=\"{}\">", joint.name);
             let child = self.link(&joint.child.link)?;
@@ -224,24 +269,35 @@ impl Parser<'_> {
                     if chain.is_empty() {
                         // Still on the base: the torso's shapes ride with the base.
                         for s in self.shapes(child)? {
-                            base_shapes.push((child.name.clone(), LinkShape { origin: origin * s.origin, kind: s.kind }));
+                            base_shapes.push((
+                                child.name.clone(),
+                                LinkShape {
+                                    origin: origin * s.origin,
+                                    kind: s.kind,
+                                },
+                            ));
                         }
                     } else if child.name != GRIPPER_LINK && !child.collision.is_empty() {
                         return Err(self.invalid(element, format!("a fixed link with collision shapes inside the arm chain is not supported (the chain must end at {GRIPPER_LINK})")));
                     }
                 }
                 urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
-                    let axis = Vector3::new(joint.axis.xyz[0], joint.axis.xyz[1], joint.axis.xyz[2]);
+                    let axis =
+                        Vector3::new(joint.axis.xyz[0], joint.axis.xyz[1], joint.axis.xyz[2]);
                     if axis.norm() < 1e-9 {
                         return Err(self.invalid(element, "joint axis is zero"));
                     }
-                    let (lower, upper) = if matches!(joint.joint_type, urdf_rs::JointType::Continuous) {
-                        (-std::f64::consts::TAU, std::f64::consts::TAU)
-                    } else {
-                        (joint.limit.lower, joint.limit.upper)
-                    };
+                    let (lower, upper) =
+                        if matches!(joint.joint_type, urdf_rs::JointType::Continuous) {
+                            (-std::f64::consts::TAU, std::f64::consts::TAU)
+                        } else {
+                            (joint.limit.lower, joint.limit.upper)
+                        };
                     if !(lower < upper) {
-                        return Err(self.invalid(format!("{element}<limit>"), format!("lower {lower} must be below upper {upper}")));
+                        return Err(self.invalid(
+                            format!("{element}<limit>"),
+                            format!("lower {lower} must be below upper {upper}"),
+                        ));
                     }
                     chain.push(ChainJoint {
                         joint_name: joint.name.clone(),
@@ -254,19 +310,35 @@ impl Parser<'_> {
                     });
                     pending = Isometry3::identity();
                 }
-                _ => return Err(self.invalid(element, "arm chain joints must be revolute, continuous or fixed")),
+                _ => {
+                    return Err(self.invalid(
+                        element,
+                        "arm chain joints must be revolute, continuous or fixed",
+                    ))
+                }
             }
             current = child.name.clone();
         }
         if chain.len() < 6 {
-            return Err(self.invalid(format!("<link name=\"{GRIPPER_LINK}\">"), format!("the arm needs at least 6 revolute joints to hold the gripper's pose, found {}", chain.len())));
+            return Err(self.invalid(
+                format!("<link name=\"{GRIPPER_LINK}\">"),
+                format!(
+                    "the arm needs at least 6 revolute joints to hold the gripper's pose, found {}",
+                    chain.len()
+                ),
+            ));
         }
         let gripper = self.link(GRIPPER_LINK)?;
         let grip_joint = self
             .child_joints(GRIPPER_LINK)
             .into_iter()
             .find(|j| j.child.link == GRIP_SITE_LINK)
-            .ok_or_else(|| self.invalid(format!("<link name=\"{GRIP_SITE_LINK}\">"), format!("missing, or not attached to {GRIPPER_LINK} by a joint")))?;
+            .ok_or_else(|| {
+                self.invalid(
+                    format!("<link name=\"{GRIP_SITE_LINK}\">"),
+                    format!("missing, or not attached to {GRIPPER_LINK} by a joint"),
+                )
+            })?;
         let fingers: Vec<FingerModel> = self
             .child_joints(GRIPPER_LINK)
             .into_iter()
@@ -275,10 +347,15 @@ impl Parser<'_> {
                 let link = self.link(&j.child.link)?;
                 let axis = Vector3::new(j.axis.xyz[0], j.axis.xyz[1], j.axis.xyz[2]);
                 if axis.norm() < 1e-9 {
-                    return Err(self.invalid(format!("<joint name=\"{}\">", j.name), "joint axis is zero"));
+                    return Err(
+                        self.invalid(format!("<joint name=\"{}\">", j.name), "joint axis is zero")
+                    );
                 }
                 if !(j.limit.lower < j.limit.upper) {
-                    return Err(self.invalid(format!("<joint name=\"{}\"><limit>", j.name), "lower must be below upper"));
+                    return Err(self.invalid(
+                        format!("<joint name=\"{}\"><limit>", j.name),
+                        "lower must be below upper",
+                    ));
                 }
                 Ok(FingerModel {
                     joint_name: j.name.clone(),
@@ -292,11 +369,20 @@ impl Parser<'_> {
             })
             .collect::<Result<_>>()?;
         let fingers: [FingerModel; 2] = fingers.try_into().map_err(|f: Vec<FingerModel>| {
-            self.invalid(format!("<link name=\"{GRIPPER_LINK}\">"), format!("expected exactly 2 prismatic finger joints, found {}", f.len()))
+            self.invalid(
+                format!("<link name=\"{GRIPPER_LINK}\">"),
+                format!(
+                    "expected exactly 2 prismatic finger joints, found {}",
+                    f.len()
+                ),
+            )
         })?;
         for f in &fingers {
             if f.shapes.is_empty() {
-                return Err(self.invalid(format!("<joint name=\"{}\">", f.joint_name), "finger link has no collision shape"));
+                return Err(self.invalid(
+                    format!("<joint name=\"{}\">", f.joint_name),
+                    "finger link has no collision shape",
+                ));
             }
         }
         Ok(ArmModel {

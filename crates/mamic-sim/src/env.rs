@@ -84,12 +84,22 @@ pub trait GoalEnv: Send {
     fn reset(&mut self, seed: Option<u64>) -> GoalObs;
     fn step(&mut self, action: &[f64]) -> Result<Step>;
     /// Sparse reward for N rows of achieved and desired goals (flattened N x 3): 0 or -1.
-    fn compute_reward(&self, achieved: &[f64], desired: &[f64], info: &RewardInfo) -> Result<Vec<f64>>;
+    fn compute_reward(
+        &self,
+        achieved: &[f64],
+        desired: &[f64],
+        info: &RewardInfo,
+    ) -> Result<Vec<f64>>;
 }
 
 /// Sparse reward of one row: 0 if the goal is within the threshold (and, in the
 /// receptor scene, the receptor was activated), else -1.
-pub fn sparse_reward(achieved: &[f64], desired: &[f64], threshold: f64, activated: Option<bool>) -> f64 {
+pub fn sparse_reward(
+    achieved: &[f64],
+    desired: &[f64],
+    threshold: f64,
+    activated: Option<bool>,
+) -> f64 {
     if activated != Some(false) && goal_distance(achieved, desired) < threshold {
         0.0
     } else {
@@ -98,7 +108,11 @@ pub fn sparse_reward(achieved: &[f64], desired: &[f64], threshold: f64, activate
 }
 
 pub fn goal_distance(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt()
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f64>()
+        .sqrt()
 }
 
 /// The dense signal the macro curriculum reads: minus the squared goal distance.
@@ -113,7 +127,10 @@ fn a_minus_b_squared(a: &[f64], b: &[f64]) -> f64 {
 /// Checks that an action is 4 finite numbers and clips it to [-1, 1].
 pub fn validate_action(action: &[f64]) -> Result<[f64; ACTION_SIZE]> {
     if action.len() != ACTION_SIZE {
-        return Err(SimError::ActionLength { got: action.len(), expected: ACTION_SIZE });
+        return Err(SimError::ActionLength {
+            got: action.len(),
+            expected: ACTION_SIZE,
+        });
     }
     let mut out = [0.0; ACTION_SIZE];
     for (i, (&a, o)) in action.iter().zip(&mut out).enumerate() {
@@ -163,11 +180,16 @@ impl Workspace {
 
     /// The nearest point to `p` inside the workspace.
     pub fn clamp(&self, p: Vector3<f64>) -> Vector3<f64> {
-        let mut q = Vector3::new(p.x.clamp(self.lo[0], self.hi[0]), p.y.clamp(self.lo[1], self.hi[1]), p.z.clamp(self.lo[2], self.hi[2]));
+        let mut q = Vector3::new(
+            p.x.clamp(self.lo[0], self.hi[0]),
+            p.y.clamp(self.lo[1], self.hi[1]),
+            p.z.clamp(self.lo[2], self.hi[2]),
+        );
         let wrist = q + Vector3::new(0.0, 0.0, self.wrist_height);
         let d = wrist - self.reach_center;
         if d.norm() > self.reach_radius {
-            q = self.reach_center + d * (self.reach_radius / d.norm()) - Vector3::new(0.0, 0.0, self.wrist_height);
+            q = self.reach_center + d * (self.reach_radius / d.norm())
+                - Vector3::new(0.0, 0.0, self.wrist_height);
         }
         q
     }
@@ -214,7 +236,11 @@ impl FetchEnv {
         let q0 = vec![0.0; arm.dof()];
         let (_, tip) = kinematics::forward(&arm, &base, &q0);
         let object = params.object.map(|shape| {
-            let xy = if params.kind.is_slide() { [1.7, 1.1] } else { [1.25, 0.53] };
+            let xy = if params.kind.is_slide() {
+                [1.7, 1.1]
+            } else {
+                [1.25, 0.53]
+            };
             ObjectState {
                 position: Vector3::new(xy[0], xy[1], params.table.top() + shape.half_height()),
                 rotation: UnitQuaternion::identity(),
@@ -311,13 +337,21 @@ impl FetchEnv {
     pub fn goal_space_value(&self, space: GoalSpace) -> [f64; 3] {
         let p = match space {
             GoalSpace::Gripper => self.world.grip_position(),
-            GoalSpace::Object => self.world.object_state().map(|o| o.position).unwrap_or_else(|| self.world.grip_position()),
+            GoalSpace::Object => self
+                .world
+                .object_state()
+                .map(|o| o.position)
+                .unwrap_or_else(|| self.world.grip_position()),
         };
         [p.x, p.y, p.z]
     }
 
     fn achieved_goal(&self) -> [f64; 3] {
-        let space = if self.params.object.is_some() { GoalSpace::Object } else { GoalSpace::Gripper };
+        let space = if self.params.object.is_some() {
+            GoalSpace::Object
+        } else {
+            GoalSpace::Gripper
+        };
         self.goal_space_value(space)
     }
 
@@ -355,18 +389,34 @@ impl FetchEnv {
             o.extend_from_slice(grip_vel.as_slice());
             o.extend(finger_vel.iter().map(|v| v * ENV_DT));
         }
-        GoalObs { observation: o, achieved_goal: self.achieved_goal(), desired_goal: self.goal }
+        GoalObs {
+            observation: o,
+            achieved_goal: self.achieved_goal(),
+            desired_goal: self.goal,
+        }
     }
 
     fn info(&self) -> StepInfo {
         let activated = self.receptor.map(|_| self.activated);
-        let r = sparse_reward(&self.achieved_goal(), &self.goal, self.params.distance_threshold, activated);
-        StepInfo { is_success: r == 0.0, receptor_activated: activated }
+        let r = sparse_reward(
+            &self.achieved_goal(),
+            &self.goal,
+            self.params.distance_threshold,
+            activated,
+        );
+        StepInfo {
+            is_success: r == 0.0,
+            receptor_activated: activated,
+        }
     }
 
     /// Whether the object is inside the receptor site now.
     fn object_in_receptor(&self) -> bool {
-        let (Some(r), Some(spec), Some(o)) = (self.receptor, self.params.receptor, self.world.object_state()) else {
+        let (Some(r), Some(spec), Some(o)) = (
+            self.receptor,
+            self.params.receptor,
+            self.world.object_state(),
+        ) else {
             return false;
         };
         let p = o.position;
@@ -378,13 +428,23 @@ impl FetchEnv {
         let mut shapes = self.world.shapes();
         let identity = [0.0, 0.0, 0.0, 1.0];
         if let Some(r) = self.receptor {
-            let spec = self.params.receptor.expect("receptor position implies a receptor");
-            let color = if self.activated { [0.1, 0.95, 0.2, 0.55] } else { [0.1, 0.7, 0.2, 0.4] };
+            let spec = self
+                .params
+                .receptor
+                .expect("receptor position implies a receptor");
+            let color = if self.activated {
+                [0.1, 0.95, 0.2, 0.55]
+            } else {
+                [0.1, 0.7, 0.2, 0.4]
+            };
             let top = self.params.table.top();
             let half = (self.height_offset + spec.height - top) as f32 / 2.0;
             shapes.push(ShapeInstance {
                 name: "receptor".into(),
-                kind: ShapeKind::Cylinder { radius: spec.radius as f32, half_height: half },
+                kind: ShapeKind::Cylinder {
+                    radius: spec.radius as f32,
+                    half_height: half,
+                },
                 position: [r[0] as f32, r[1] as f32, top as f32 + half],
                 rotation: identity,
                 color,
@@ -397,7 +457,10 @@ impl FetchEnv {
             rotation: identity,
             color: [0.95, 0.1, 0.1, 0.6],
         });
-        SceneSnapshot { time: self.steps as f64 * ENV_DT, shapes }
+        SceneSnapshot {
+            time: self.steps as f64 * ENV_DT,
+            shapes,
+        }
     }
 }
 
@@ -410,7 +473,12 @@ impl GoalEnv for FetchEnv {
         if let Some(seed) = seed {
             self.rng = Rng::new(seed);
         }
-        let sample = sample_reset(&self.params, &mut self.rng, self.initial_grip, self.height_offset);
+        let sample = sample_reset(
+            &self.params,
+            &mut self.rng,
+            self.initial_grip,
+            self.height_offset,
+        );
         let mut state = self.initial.clone();
         if let (Some(obj), Some(xy)) = (state.object.as_mut(), sample.object_xy) {
             obj.position.x = xy[0];
@@ -420,9 +488,22 @@ impl GoalEnv for FetchEnv {
             let link_to_grip = gripper_rotation() * self.arm.grip_site;
             state.gripper_position = Vector3::from(start) - link_to_grip;
             let base = *self.world.base();
-            let target = nalgebra::Isometry3::from_parts(nalgebra::Translation3::from(state.gripper_position), gripper_rotation());
-            let settings = IkSettings { max_iterations: 300, ..self.ik };
-            kinematics::solve(&self.arm, &base, &target, &mut state.q, &self.initial.q, &settings);
+            let target = nalgebra::Isometry3::from_parts(
+                nalgebra::Translation3::from(state.gripper_position),
+                gripper_rotation(),
+            );
+            let settings = IkSettings {
+                max_iterations: 300,
+                ..self.ik
+            };
+            kinematics::solve(
+                &self.arm,
+                &base,
+                &target,
+                &mut state.q,
+                &self.initial.q,
+                &settings,
+            );
         }
         self.world = World::build(self.arm.clone(), self.params.clone(), &state);
         self.world.set_rest_posture(&self.initial.q);
@@ -440,7 +521,9 @@ impl GoalEnv for FetchEnv {
         }
         let a = validate_action(action)?;
         let grip = self.world.grip_position();
-        let target = self.workspace.clamp(grip + Vector3::new(a[0], a[1], a[2]) * ACTION_SCALE);
+        let target = self
+            .workspace
+            .clamp(grip + Vector3::new(a[0], a[1], a[2]) * ACTION_SCALE);
         let fingers = if self.params.kind.gripper_blocked() {
             None
         } else {
@@ -459,32 +542,84 @@ impl GoalEnv for FetchEnv {
         self.steps += 1;
         let obs = self.observe();
         let info = self.info();
-        let reward = sparse_reward(&obs.achieved_goal, &obs.desired_goal, self.params.distance_threshold, info.receptor_activated);
-        Ok(Step { obs, reward, terminated: false, truncated: self.steps >= MAX_EPISODE_STEPS, info })
+        let reward = sparse_reward(
+            &obs.achieved_goal,
+            &obs.desired_goal,
+            self.params.distance_threshold,
+            info.receptor_activated,
+        );
+        Ok(Step {
+            obs,
+            reward,
+            terminated: false,
+            truncated: self.steps >= MAX_EPISODE_STEPS,
+            info,
+        })
     }
 
-    fn compute_reward(&self, achieved: &[f64], desired: &[f64], info: &RewardInfo) -> Result<Vec<f64>> {
-        compute_reward_batch(self.params.distance_threshold, self.kind() == SceneKind::Receptor, achieved, desired, info)
+    fn compute_reward(
+        &self,
+        achieved: &[f64],
+        desired: &[f64],
+        info: &RewardInfo,
+    ) -> Result<Vec<f64>> {
+        compute_reward_batch(
+            self.params.distance_threshold,
+            self.kind() == SceneKind::Receptor,
+            achieved,
+            desired,
+            info,
+        )
     }
 }
 
 /// Batched sparse reward: rows of 3; `needs_activation` means the receptor flag gates it.
-pub fn compute_reward_batch(threshold: f64, needs_activation: bool, achieved: &[f64], desired: &[f64], info: &RewardInfo) -> Result<Vec<f64>> {
+pub fn compute_reward_batch(
+    threshold: f64,
+    needs_activation: bool,
+    achieved: &[f64],
+    desired: &[f64],
+    info: &RewardInfo,
+) -> Result<Vec<f64>> {
     if achieved.len() % 3 != 0 {
-        return Err(SimError::GoalShape { what: "achieved_goal", expected: achieved.len() / 3, got: achieved.len() });
+        return Err(SimError::GoalShape {
+            what: "achieved_goal",
+            expected: achieved.len() / 3,
+            got: achieved.len(),
+        });
     }
     let n = achieved.len() / 3;
     if desired.len() != achieved.len() {
-        return Err(SimError::GoalShape { what: "desired_goal", expected: n, got: desired.len() });
+        return Err(SimError::GoalShape {
+            what: "desired_goal",
+            expected: n,
+            got: desired.len(),
+        });
     }
     let flags = match (needs_activation, info.receptor_activated) {
         (true, Some(f)) if f.len() == n => Some(f),
-        (true, Some(f)) => return Err(SimError::Invalid(format!("info.receptor_activated has {} entries; expected {n}, one per goal row", f.len()))),
-        (true, None) => return Err(SimError::Invalid("the receptor scene's reward needs info.receptor_activated".into())),
+        (true, Some(f)) => {
+            return Err(SimError::Invalid(format!(
+                "info.receptor_activated has {} entries; expected {n}, one per goal row",
+                f.len()
+            )))
+        }
+        (true, None) => {
+            return Err(SimError::Invalid(
+                "the receptor scene's reward needs info.receptor_activated".into(),
+            ))
+        }
         (false, _) => None,
     };
     Ok((0..n)
-        .map(|i| sparse_reward(&achieved[3 * i..3 * i + 3], &desired[3 * i..3 * i + 3], threshold, flags.map(|f| f[i])))
+        .map(|i| {
+            sparse_reward(
+                &achieved[3 * i..3 * i + 3],
+                &desired[3 * i..3 * i + 3],
+                threshold,
+                flags.map(|f| f[i]),
+            )
+        })
         .collect())
 }
 
@@ -492,7 +627,11 @@ pub fn compute_reward_batch(threshold: f64, needs_activation: bool, achieved: &[
 pub fn mat2euler(m: &Matrix3<f64>) -> [f64; 3] {
     let cy = m[(2, 2)].hypot(m[(1, 2)]);
     if cy > f64::EPSILON * 4.0 {
-        [-m[(1, 2)].atan2(m[(2, 2)]), -(-m[(0, 2)]).atan2(cy), -m[(0, 1)].atan2(m[(0, 0)])]
+        [
+            -m[(1, 2)].atan2(m[(2, 2)]),
+            -(-m[(0, 2)]).atan2(cy),
+            -m[(0, 1)].atan2(m[(0, 0)]),
+        ]
     } else {
         [0.0, -(-m[(0, 2)]).atan2(cy), -(-m[(1, 0)]).atan2(m[(1, 1)])]
     }

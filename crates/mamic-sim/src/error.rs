@@ -6,7 +6,11 @@ pub enum SimError {
     #[error("{path}: cannot read the robot description: {reason}")]
     UrdfRead { path: PathBuf, reason: String },
     #[error("{path}: element {element}: {reason}")]
-    UrdfInvalid { path: PathBuf, element: String, reason: String },
+    UrdfInvalid {
+        path: PathBuf,
+        element: String,
+        reason: String,
+    },
     #[error("unknown scene '{name}'; valid scenes: {valid}")]
     UnknownScene { name: String, valid: String },
     #[error("action has {got} components; expected {expected} (dx, dy, dz, gripper)")]
@@ -16,7 +20,11 @@ pub enum SimError {
     #[error("step called before reset")]
     NotReset,
     #[error("{what}: expected {expected} rows of 3, got {got} values")]
-    GoalShape { what: &'static str, expected: usize, got: usize },
+    GoalShape {
+        what: &'static str,
+        expected: usize,
+        got: usize,
+    },
     #[error("{0}")]
     Invalid(String),
 }

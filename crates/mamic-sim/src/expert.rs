@@ -27,9 +27,14 @@ pub fn expert_for(kind: SceneKind) -> Box<dyn Expert> {
     match kind {
         SceneKind::Reach => Box::new(ReachExpert),
         SceneKind::Push | SceneKind::PushHard | SceneKind::PushFar => Box::new(PushExpert),
-        SceneKind::Slide | SceneKind::SlideHard | SceneKind::SlideFar => Box::new(SlideExpert::default()),
+        SceneKind::Slide | SceneKind::SlideHard | SceneKind::SlideFar => {
+            Box::new(SlideExpert::default())
+        }
         SceneKind::PickAndPlace => Box::new(PickExpert::default()),
-        SceneKind::Receptor => Box::new(PickExpert { via_receptor: true, ..PickExpert::default() }),
+        SceneKind::Receptor => Box::new(PickExpert {
+            via_receptor: true,
+            ..PickExpert::default()
+        }),
     }
 }
 
@@ -48,7 +53,12 @@ fn v3(s: &[f64]) -> V3 {
 /// Proportional move towards `target`, clipped per axis.
 fn toward(grip: V3, target: V3, gripper: f64) -> [f64; 4] {
     let d = sub(target, grip);
-    [(d[0] * GAIN).clamp(-1.0, 1.0), (d[1] * GAIN).clamp(-1.0, 1.0), (d[2] * GAIN).clamp(-1.0, 1.0), gripper]
+    [
+        (d[0] * GAIN).clamp(-1.0, 1.0),
+        (d[1] * GAIN).clamp(-1.0, 1.0),
+        (d[2] * GAIN).clamp(-1.0, 1.0),
+        gripper,
+    ]
 }
 
 /// An action that moves at `speed` (m/s) along the xy direction `dir` while holding
@@ -162,7 +172,10 @@ fn push_aim(obj: V3, goal: V3, goal_dir: [f64; 2], yaw: f64) -> ([f64; 2], [f64;
     // Dragged at most MAX_DRAG_ANGLE off the sideways push; aim a little inside that.
     let angle = 0.8 * MAX_DRAG_ANGLE;
     let (sin, cos) = angle.sin_cos();
-    let dir = [cos * tangent[0] + sin * inward[0], cos * tangent[1] + sin * inward[1]];
+    let dir = [
+        cos * tangent[0] + sin * inward[0],
+        cos * tangent[1] + sin * inward[1],
+    ];
     let length = depth / sin + 0.02;
     (dir, [obj[0] + dir[0] * length, obj[1] + dir[1] * length])
 }
@@ -193,7 +206,10 @@ impl Expert for PushExpert {
         let dragging = motion != dir;
         // Dragging moves the grip off the push line until the block follows, so allow more.
         let max_lateral = if dragging { 0.025 } else { 0.012 };
-        let in_line = lateral < max_lateral && along < -0.02 && along > -standoff - 0.03 && grip[2] < obj[2] + 0.02;
+        let in_line = lateral < max_lateral
+            && along < -0.02
+            && along > -standoff - 0.03
+            && grip[2] < obj[2] + 0.02;
         if in_line && dragging {
             // Press the fingertips on the face (push along the line until the grip is
             // `press` behind the centre, deeper than touching) while moving along the
@@ -202,7 +218,12 @@ impl Expert for PushExpert {
             let push = ((-along - press) * GAIN).clamp(-1.0, 1.0);
             let x = motion[0] * DRAG_SPEED + dir[0] * push;
             let y = motion[1] * DRAG_SPEED + dir[1] * push;
-            return [x.clamp(-1.0, 1.0), y.clamp(-1.0, 1.0), ((low - grip[2]) * GAIN).clamp(-1.0, 1.0), -1.0];
+            return [
+                x.clamp(-1.0, 1.0),
+                y.clamp(-1.0, 1.0),
+                ((low - grip[2]) * GAIN).clamp(-1.0, 1.0),
+                -1.0,
+            ];
         }
         if in_line {
             // Push: aim past the object's centre, towards the point that puts it on the goal.
@@ -272,7 +293,10 @@ const CORNER_BLEND: f64 = 0.15;
 
 /// Puck velocity (m/s, xy) from the observation: (v_obj - v_grip) dt + v_grip dt.
 fn puck_velocity(o: &[f64]) -> [f64; 2] {
-    [(o[14] + o[20]) / crate::world::ENV_DT, (o[15] + o[21]) / crate::world::ENV_DT]
+    [
+        (o[14] + o[20]) / crate::world::ENV_DT,
+        (o[15] + o[21]) / crate::world::ENV_DT,
+    ]
 }
 
 /// The speed at which the puck coasts `dist` before friction stops it.
@@ -286,13 +310,20 @@ fn coasting_speed(dist: f64) -> f64 {
 /// facing `dir` touches the puck (blended into the face's middle near an axis).
 fn puck_contact_offset(dir: [f64; 2]) -> [f64; 2] {
     let corner = |d: f64, half: f64| half * (d / CORNER_BLEND).clamp(-1.0, 1.0);
-    [-PUCK_RADIUS * dir[0] - corner(dir[0], FINGERTIP_HALF[0]), -PUCK_RADIUS * dir[1] - corner(dir[1], FINGERTIP_HALF[1])]
+    [
+        -PUCK_RADIUS * dir[0] - corner(dir[0], FINGERTIP_HALF[0]),
+        -PUCK_RADIUS * dir[1] - corner(dir[1], FINGERTIP_HALF[1]),
+    ]
 }
 
 impl SlideExpert {
     fn approach(&mut self, grip: V3, puck: V3, dir: [f64; 2], low: f64, high: f64) -> [f64; 4] {
         let c = puck_contact_offset(dir);
-        let start = [puck[0] + c[0] - dir[0] * SLIDE_GAP, puck[1] + c[1] - dir[1] * SLIDE_GAP, low];
+        let start = [
+            puck[0] + c[0] - dir[0] * SLIDE_GAP,
+            puck[1] + c[1] - dir[1] * SLIDE_GAP,
+            low,
+        ];
         let off = xy_dist(grip, start);
         if off < 0.006 && grip[2] < puck[2] + 0.005 {
             self.phase = SlidePhase::Push;
@@ -307,7 +338,15 @@ impl SlideExpert {
         toward(grip, start, -1.0)
     }
 
-    fn push(&mut self, o: &[f64], grip: V3, puck: V3, dir: [f64; 2], dist: f64, low: f64) -> [f64; 4] {
+    fn push(
+        &mut self,
+        o: &[f64],
+        grip: V3,
+        puck: V3,
+        dir: [f64; 2],
+        dist: f64,
+        low: f64,
+    ) -> [f64; 4] {
         let v = puck_velocity(o);
         let v_along = v[0] * dir[0] + v[1] * dir[1];
         let needed = coasting_speed(dist - 0.01);
@@ -323,7 +362,10 @@ impl SlideExpert {
         }
         // Move at the needed speed, and hold the contact point (pressed in a little).
         let c = puck_contact_offset(dir);
-        let contact = [puck[0] + c[0] + dir[0] * SLIDE_PRESS, puck[1] + c[1] + dir[1] * SLIDE_PRESS];
+        let contact = [
+            puck[0] + c[0] + dir[0] * SLIDE_PRESS,
+            puck[1] + c[1] + dir[1] * SLIDE_PRESS,
+        ];
         // Speed up gradually: a jolt makes the puck bounce off ahead, faster than the grip.
         let speed = needed.min(v_along.max(0.0) + SLIDE_SPEED_STEP);
         let mut a = velocity_action(grip, rotate(dir, self.steer), speed, low);
@@ -348,7 +390,11 @@ impl Expert for SlideExpert {
         let goal = obs.desired_goal;
         let to_goal = [goal[0] - puck[0], goal[1] - puck[1]];
         let dist = to_goal[0].hypot(to_goal[1]);
-        let dir = if dist > 1e-6 { [to_goal[0] / dist, to_goal[1] / dist] } else { [1.0, 0.0] };
+        let dir = if dist > 1e-6 {
+            [to_goal[0] / dist, to_goal[1] / dist]
+        } else {
+            [1.0, 0.0]
+        };
         let low = puck[2] - 0.005;
         let high = puck[2] + 0.07;
         match self.phase {
@@ -405,7 +451,8 @@ impl Expert for PickExpert {
         // Held: between the fingers, which rest on its faces (a lost block lets them
         // close to 0). It may slip down a little in the grasp and still be carried.
         let fingers_on_block = o[9] + o[10] > 0.02;
-        let held = fingers_on_block && xy_dist(grip, obj) < 0.025 && (grip[2] - obj[2]).abs() < 0.04;
+        let held =
+            fingers_on_block && xy_dist(grip, obj) < 0.025 && (grip[2] - obj[2]).abs() < 0.04;
         match self.phase {
             PickPhase::Approach => {
                 let above = [obj[0], obj[1], obj[2] + 0.05];
@@ -431,7 +478,11 @@ impl Expert for PickExpert {
                 if n == 0 {
                     self.table_height = obj[2];
                 }
-                self.phase = if n + 1 >= CLOSE_STEPS { PickPhase::Carry } else { PickPhase::Close(n + 1) };
+                self.phase = if n + 1 >= CLOSE_STEPS {
+                    PickPhase::Carry
+                } else {
+                    PickPhase::Close(n + 1)
+                };
                 [0.0, 0.0, 0.0, -1.0]
             }
             PickPhase::Carry => {
@@ -447,13 +498,22 @@ impl Expert for PickExpert {
                 };
                 // Lift clear of the table before travelling sideways.
                 let clear = self.table_height + 0.02;
-                let waypoint = if xy_dist(obj, target) > 0.03 && obj[2] < clear && target[2] > obj[2] - 0.01 {
-                    [obj[0], obj[1], clear + 0.01]
-                } else {
-                    target
-                };
+                let waypoint =
+                    if xy_dist(obj, target) > 0.03 && obj[2] < clear && target[2] > obj[2] - 0.01 {
+                        [obj[0], obj[1], clear + 0.01]
+                    } else {
+                        target
+                    };
                 let offset = sub(grip, obj);
-                let mut a = toward(grip, [waypoint[0] + offset[0], waypoint[1] + offset[1], waypoint[2] + offset[2]], -1.0);
+                let mut a = toward(
+                    grip,
+                    [
+                        waypoint[0] + offset[0],
+                        waypoint[1] + offset[1],
+                        waypoint[2] + offset[2],
+                    ],
+                    -1.0,
+                );
                 // Lift gently: at full speed the block slips down out of the grasp.
                 a[2] = a[2].min(CARRY_LIFT);
                 a
@@ -472,7 +532,10 @@ pub fn run_episode(env: &mut FetchEnv, expert: &mut dyn Expert, seed: u64) -> Re
         observations: vec![obs.observation.clone()],
         achieved_goals: vec![obs.achieved_goal],
         desired_goals: vec![obs.desired_goal],
-        dense_rewards: vec![crate::env::dense_reward(&obs.achieved_goal, &obs.desired_goal)],
+        dense_rewards: vec![crate::env::dense_reward(
+            &obs.achieved_goal,
+            &obs.desired_goal,
+        )],
         actions: Vec::with_capacity(MAX_EPISODE_STEPS),
         rewards: Vec::with_capacity(MAX_EPISODE_STEPS),
         successes: Vec::with_capacity(MAX_EPISODE_STEPS),
@@ -487,7 +550,10 @@ pub fn run_episode(env: &mut FetchEnv, expert: &mut dyn Expert, seed: u64) -> Re
         t.observations.push(obs.observation.clone());
         t.achieved_goals.push(obs.achieved_goal);
         t.desired_goals.push(obs.desired_goal);
-        t.dense_rewards.push(crate::env::dense_reward(&obs.achieved_goal, &obs.desired_goal));
+        t.dense_rewards.push(crate::env::dense_reward(
+            &obs.achieved_goal,
+            &obs.desired_goal,
+        ));
         if step.truncated || step.terminated {
             return Ok(t);
         }

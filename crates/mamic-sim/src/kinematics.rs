@@ -6,14 +6,21 @@
 //! previous solution, with a null-space pull towards a rest posture so that the
 //! redundant (7th) degree of freedom stays put (elbow up, away from the table).
 use crate::arm_model::ArmModel;
-use nalgebra::{DMatrix, DVector, Isometry3, Matrix3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{
+    DMatrix, DVector, Isometry3, Matrix3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6,
+};
 
 /// World poses of every chain link and of the gripper link for joint positions `q`.
-pub fn forward(arm: &ArmModel, base: &Isometry3<f64>, q: &[f64]) -> (Vec<Isometry3<f64>>, Isometry3<f64>) {
+pub fn forward(
+    arm: &ArmModel,
+    base: &Isometry3<f64>,
+    q: &[f64],
+) -> (Vec<Isometry3<f64>>, Isometry3<f64>) {
     let mut frame = *base;
     let mut links = Vec::with_capacity(arm.chain.len());
     for (joint, &angle) in arm.chain.iter().zip(q) {
-        let rot = UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_unchecked(joint.axis), angle);
+        let rot =
+            UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_unchecked(joint.axis), angle);
         frame = frame * joint.origin * Isometry3::from_parts(Translation3::identity(), rot);
         links.push(frame);
     }
@@ -35,7 +42,12 @@ pub struct IkSettings {
 
 impl Default for IkSettings {
     fn default() -> Self {
-        IkSettings { max_iterations: 30, tolerance: 1e-5, damping: 0.02, rest_gain: 0.1 }
+        IkSettings {
+            max_iterations: 30,
+            tolerance: 1e-5,
+            damping: 0.02,
+            rest_gain: 0.1,
+        }
     }
 }
 
@@ -79,13 +91,16 @@ pub fn solve(
             }
             let err = Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z);
             // dq = J^T (J J^T + lambda^2 I)^-1 e
-            let jjt: Matrix6<f64> = (&jac * jac.transpose()).fixed_view::<6, 6>(0, 0).into_owned()
+            let jjt: Matrix6<f64> = (&jac * jac.transpose())
+                .fixed_view::<6, 6>(0, 0)
+                .into_owned()
                 + Matrix6::identity() * settings.damping * settings.damping;
             let Some(inv) = jjt.try_inverse() else { break };
             let pinv = jac.transpose() * DMatrix::from_column_slice(6, 6, inv.as_slice());
             let mut dq = &pinv * DVector::from_column_slice(err.as_slice());
             // Null-space pull towards the rest posture: (I - J+ J) k (rest - q).
-            let pull = DVector::from_iterator(n, q.iter().zip(rest).map(|(qi, ri)| rest_gain * (ri - qi)));
+            let pull =
+                DVector::from_iterator(n, q.iter().zip(rest).map(|(qi, ri)| rest_gain * (ri - qi)));
             let null = DMatrix::<f64>::identity(n, n) - &pinv * &jac;
             dq += null * pull;
             for (i, joint) in arm.chain.iter().enumerate() {
@@ -95,7 +110,11 @@ pub fn solve(
         // Retry only where the pull is what holds the arm back: a joint pressed against
         // its limit. Short of the target with no joint at a limit, the target is out of
         // reach (as it often is at the slide table's far end) and a retry would not help.
-        let at_limit = arm.chain.iter().zip(q.iter()).any(|(joint, &angle)| angle <= joint.lower || angle >= joint.upper);
+        let at_limit = arm
+            .chain
+            .iter()
+            .zip(q.iter())
+            .any(|(joint, &angle)| angle <= joint.lower || angle >= joint.upper);
         if pos_err <= RETRY_WITHOUT_REST || rest_gain == 0.0 || !at_limit {
             break;
         }
@@ -129,15 +148,30 @@ mod tests {
         env.reset(Some(0));
         let (arm, base) = (ArmModel::fetch(), *env.world().base());
         let rest = env.world().joint_angles().to_vec();
-        let target = Isometry3::from_parts(Translation3::new(1.216, 0.834, 0.756), crate::world::gripper_rotation());
+        let target = Isometry3::from_parts(
+            Translation3::new(1.216, 0.834, 0.756),
+            crate::world::gripper_rotation(),
+        );
         // As many iterations as a reset's solve gets (steps warm-start 30 at a time).
-        let settings = IkSettings { max_iterations: 300, ..IkSettings::default() };
+        let settings = IkSettings {
+            max_iterations: 300,
+            ..IkSettings::default()
+        };
         let mut q = rest.clone();
         let err = solve(&arm, &base, &target, &mut q, &rest, &settings);
         assert!(err < 1e-4, "position error {err} m");
-        assert!((q[2] - rest[2]).abs() > 0.5, "upper arm roll {} (rest {}): the pull alone reaches this?", q[2], rest[2]);
+        assert!(
+            (q[2] - rest[2]).abs() > 0.5,
+            "upper arm roll {} (rest {}): the pull alone reaches this?",
+            q[2],
+            rest[2]
+        );
         for (joint, angle) in arm.chain.iter().zip(&q) {
-            assert!((joint.lower..=joint.upper).contains(angle), "joint {} at {angle}", joint.link_name);
+            assert!(
+                (joint.lower..=joint.upper).contains(angle),
+                "joint {} at {angle}",
+                joint.link_name
+            );
         }
     }
 }

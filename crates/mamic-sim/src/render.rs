@@ -1674,7 +1674,10 @@ fn write_atomically(
     });
     match (result, failure) {
         (_, Some(e)) => Err(e),
-        (Err(source), None) => Err(RenderError::Io { path: path.into(), source }),
+        (Err(source), None) => Err(RenderError::Io {
+            path: path.into(),
+            source,
+        }),
         (Ok(()), None) => Ok(()),
     }
 }

@@ -34,7 +34,9 @@ impl AirGoals {
         match name {
             "half" => Ok(AirGoals::Half),
             "always" => Ok(AirGoals::Always),
-            other => Err(SimError::Invalid(format!("unknown air-goal rule '{other}'; valid: half, always"))),
+            other => Err(SimError::Invalid(format!(
+                "unknown air-goal rule '{other}'; valid: half, always"
+            ))),
         }
     }
     pub fn name(self) -> &'static str {
@@ -75,15 +77,25 @@ impl SceneKind {
     /// Parses a scene name; an unknown name lists the valid ones.
     pub fn from_name(name: &str) -> Result<Self> {
         let wanted = name.trim().to_ascii_lowercase().replace('-', "_");
-        Self::ALL.into_iter().find(|k| k.name() == wanted).ok_or_else(|| SimError::UnknownScene {
-            name: name.to_string(),
-            valid: Self::ALL.map(|k| k.name()).join(", "),
-        })
+        Self::ALL
+            .into_iter()
+            .find(|k| k.name() == wanted)
+            .ok_or_else(|| SimError::UnknownScene {
+                name: name.to_string(),
+                valid: Self::ALL.map(|k| k.name()).join(", "),
+            })
     }
 
     /// The paper's variants: the goal is never already satisfied at reset.
     pub fn never_solved_at_reset(self) -> bool {
-        matches!(self, SceneKind::PushHard | SceneKind::SlideHard | SceneKind::PushFar | SceneKind::SlideFar | SceneKind::Receptor)
+        matches!(
+            self,
+            SceneKind::PushHard
+                | SceneKind::SlideHard
+                | SceneKind::PushFar
+                | SceneKind::SlideFar
+                | SceneKind::Receptor
+        )
     }
 
     pub fn has_object(self) -> bool {
@@ -92,7 +104,10 @@ impl SceneKind {
 
     /// Slide-like scenes use the long low-friction table and a puck.
     pub fn is_slide(self) -> bool {
-        matches!(self, SceneKind::Slide | SceneKind::SlideHard | SceneKind::SlideFar)
+        matches!(
+            self,
+            SceneKind::Slide | SceneKind::SlideHard | SceneKind::SlideFar
+        )
     }
 
     /// Fingers held closed (Fetch's `block_gripper`): reach, push and slide variants.
@@ -111,7 +126,10 @@ pub struct SceneConfig {
 
 impl SceneConfig {
     pub fn new(kind: SceneKind) -> Self {
-        SceneConfig { kind, air_goals: AirGoals::default() }
+        SceneConfig {
+            kind,
+            air_goals: AirGoals::default(),
+        }
     }
     pub fn from_name(name: &str) -> Result<Self> {
         Ok(Self::new(SceneKind::from_name(name)?))
@@ -203,7 +221,11 @@ pub struct SceneParams {
     pub receptor: Option<ReceptorSpec>,
 }
 
-const FETCH_TABLE: TableSpec = TableSpec { center: [1.3, 0.75, 0.2], half_extents: [0.25, 0.35, 0.2], friction: 1.0 };
+const FETCH_TABLE: TableSpec = TableSpec {
+    center: [1.3, 0.75, 0.2],
+    half_extents: [0.25, 0.35, 0.2],
+    friction: 1.0,
+};
 const SLIDE_TABLE: TableSpec = TableSpec {
     center: [1.32441906, 0.75018422, 0.2],
     half_extents: [0.625, 0.45, 0.2],
@@ -225,7 +247,10 @@ impl SceneParams {
         let object = if !kind.has_object() {
             None
         } else if slide {
-            Some(ObjectShape::Puck { radius: 0.025, half_height: 0.02 })
+            Some(ObjectShape::Puck {
+                radius: 0.025,
+                half_height: 0.02,
+            })
         } else {
             Some(ObjectShape::Cube { half: 0.025 })
         };
@@ -237,8 +262,14 @@ impl SceneParams {
         let gripper_start = match kind {
             // Far scenes: the gripper starts high above the robot-side edge of the table,
             // anywhere across its width: at least 10 cm (xy) and 0.25 m from the object.
-            PushFar => Some(Region { lo: [0.98, 0.45, 0.65], hi: [1.09, 1.05, 0.85] }),
-            SlideFar => Some(Region { lo: [0.62, 0.45, 0.65], hi: [0.75, 1.05, 0.85] }),
+            PushFar => Some(Region {
+                lo: [0.98, 0.45, 0.65],
+                hi: [1.09, 1.05, 0.85],
+            }),
+            SlideFar => Some(Region {
+                lo: [0.62, 0.45, 0.65],
+                hi: [0.75, 1.05, 0.85],
+            }),
             _ => None,
         };
         SceneParams {
@@ -263,7 +294,11 @@ impl SceneParams {
             air_probability,
             distance_threshold: 0.05,
             gripper_start,
-            receptor: (kind == Receptor).then_some(ReceptorSpec { radius: 0.05, height: 0.05, min_object_distance: 0.12 }),
+            receptor: (kind == Receptor).then_some(ReceptorSpec {
+                radius: 0.05,
+                height: 0.05,
+                min_object_distance: 0.12,
+            }),
         }
     }
 
@@ -297,12 +332,19 @@ pub fn sample_reset(p: &SceneParams, rng: &mut Rng, gripper: [f64; 3], height: f
         };
         let mut xy = [gx, gy];
         while (xy[0] - gx).hypot(xy[1] - gy) < MIN_OBJECT_GRIPPER_XY {
-            xy = [gx + rng.uniform(region.0[0], region.1[0]), gy + rng.uniform(region.0[1], region.1[1])];
+            xy = [
+                gx + rng.uniform(region.0[0], region.1[0]),
+                gy + rng.uniform(region.0[1], region.1[1]),
+            ];
         }
         object_xy = Some(xy);
     }
     let draw_goal = |rng: &mut Rng| match p.kind {
-        Reach => [gx + rng.uniform(-0.15, 0.15), gy + rng.uniform(-0.15, 0.15), gz + rng.uniform(-0.15, 0.15)],
+        Reach => [
+            gx + rng.uniform(-0.15, 0.15),
+            gy + rng.uniform(-0.15, 0.15),
+            gz + rng.uniform(-0.15, 0.15),
+        ],
         PushHard => {
             let x = gx + rng.uniform(-0.15, 0.15);
             let y = gy + rng.uniform(0.07, 0.15);
@@ -344,14 +386,26 @@ pub fn sample_reset(p: &SceneParams, rng: &mut Rng, gripper: [f64; 3], height: f
     let receptor = p.receptor.map(|spec| {
         let obj = object_xy.expect("the receptor scene has an object");
         loop {
-            let xy = [gx + rng.uniform(-p.obj_range, p.obj_range), gy + rng.uniform(-p.obj_range, p.obj_range)];
+            let xy = [
+                gx + rng.uniform(-p.obj_range, p.obj_range),
+                gy + rng.uniform(-p.obj_range, p.obj_range),
+            ];
             if (xy[0] - obj[0]).hypot(xy[1] - obj[1]) >= spec.min_object_distance {
                 break [xy[0], xy[1], height];
             }
         }
     });
-    let gripper_start = p
-        .gripper_start
-        .map(|r| [rng.uniform(r.lo[0], r.hi[0]), rng.uniform(r.lo[1], r.hi[1]), rng.uniform(r.lo[2], r.hi[2])]);
-    ResetSample { object_xy, goal, receptor, gripper_start }
+    let gripper_start = p.gripper_start.map(|r| {
+        [
+            rng.uniform(r.lo[0], r.hi[0]),
+            rng.uniform(r.lo[1], r.hi[1]),
+            rng.uniform(r.lo[2], r.hi[2]),
+        ]
+    });
+    ResetSample {
+        object_xy,
+        goal,
+        receptor,
+        gripper_start,
+    }
 }

@@ -22,7 +22,9 @@ pub struct VecEnv<E: GoalEnv = FetchEnv> {
 
 /// The number of cores this process may use (1 if unknown): the default thread count.
 pub fn available_cores() -> usize {
-    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
 }
 
 /// A pool of `threads` threads for `n` envs, or None when one thread would do. If the
@@ -43,8 +45,13 @@ impl VecEnv<FetchEnv> {
     /// `n` copies of a scene, stepped on `threads` threads (at least 1).
     pub fn new(config: &SceneConfig, n: usize, threads: usize) -> Self {
         let arm = std::sync::Arc::new(crate::arm_model::ArmModel::fetch());
-        let envs = (0..n).map(|_| FetchEnv::with_arm(config.clone(), arm.clone())).collect();
-        VecEnv { pool: pool_for(n, threads), envs }
+        let envs = (0..n)
+            .map(|_| FetchEnv::with_arm(config.clone(), arm.clone()))
+            .collect();
+        VecEnv {
+            pool: pool_for(n, threads),
+            envs,
+        }
     }
 }
 
@@ -52,9 +59,14 @@ impl<E: GoalEnv> VecEnv<E> {
     /// Vectorises given environments (at least one), stepped on `threads` threads.
     pub fn from_envs(envs: Vec<E>, threads: usize) -> Result<Self> {
         if envs.is_empty() {
-            return Err(SimError::Invalid("a vectorised env needs at least one environment".into()));
+            return Err(SimError::Invalid(
+                "a vectorised env needs at least one environment".into(),
+            ));
         }
-        Ok(VecEnv { pool: pool_for(envs.len(), threads), envs })
+        Ok(VecEnv {
+            pool: pool_for(envs.len(), threads),
+            envs,
+        })
     }
 
     pub fn observation_size(&self) -> usize {
@@ -62,7 +74,12 @@ impl<E: GoalEnv> VecEnv<E> {
     }
 
     /// The scene's batched reward (every env runs the same scene).
-    pub fn compute_reward(&self, achieved: &[f64], desired: &[f64], info: &RewardInfo) -> Result<Vec<f64>> {
+    pub fn compute_reward(
+        &self,
+        achieved: &[f64],
+        desired: &[f64],
+        info: &RewardInfo,
+    ) -> Result<Vec<f64>> {
         self.envs[0].compute_reward(achieved, desired, info)
     }
 
@@ -85,23 +102,39 @@ impl<E: GoalEnv> VecEnv<E> {
 
     /// Applies `f` to every env and its input, on the pool's threads (one contiguous
     /// chunk per thread); results in env order.
-    fn map_envs<I: Sync, T: Send>(&mut self, inputs: &[I], f: impl Fn(&mut E, &I) -> T + Sync) -> Vec<T> {
+    fn map_envs<I: Sync, T: Send>(
+        &mut self,
+        inputs: &[I],
+        f: impl Fn(&mut E, &I) -> T + Sync,
+    ) -> Vec<T> {
         let Some(pool) = &self.pool else {
-            return self.envs.iter_mut().zip(inputs).map(|(e, x)| f(e, x)).collect();
+            return self
+                .envs
+                .iter_mut()
+                .zip(inputs)
+                .map(|(e, x)| f(e, x))
+                .collect();
         };
         let chunk = self.envs.len().div_ceil(pool.current_num_threads());
         pool.install(|| {
             self.envs
                 .par_chunks_mut(chunk)
                 .zip(inputs.par_chunks(chunk))
-                .flat_map_iter(|(envs, xs)| envs.iter_mut().zip(xs).map(|(e, x)| f(e, x)).collect::<Vec<_>>())
+                .flat_map_iter(|(envs, xs)| {
+                    envs.iter_mut()
+                        .zip(xs)
+                        .map(|(e, x)| f(e, x))
+                        .collect::<Vec<_>>()
+                })
                 .collect()
         })
     }
 
     /// Resets every env; with Some(seed), env i is reseeded with `derive_seed(seed, i)`.
     pub fn reset(&mut self, seed: Option<u64>) -> Vec<GoalObs> {
-        let seeds: Vec<Option<u64>> = (0..self.envs.len()).map(|i| seed.map(|s| derive_seed(s, i as u64))).collect();
+        let seeds: Vec<Option<u64>> = (0..self.envs.len())
+            .map(|i| seed.map(|s| derive_seed(s, i as u64)))
+            .collect();
         self.reset_each(&seeds)
     }
 
@@ -122,7 +155,9 @@ impl<E: GoalEnv> VecEnv<E> {
                 self.envs.len()
             )));
         }
-        self.map_envs(actions, |e, a| e.step(a)).into_iter().collect()
+        self.map_envs(actions, |e, a| e.step(a))
+            .into_iter()
+            .collect()
     }
 
     pub fn reset_one(&mut self, index: usize, seed: Option<u64>) -> GoalObs {

@@ -135,7 +135,9 @@ fn rot(q: &UnitQuaternion<f64>) -> Rotation {
     Rotation::from_xyzw(c.x as f32, c.y as f32, c.z as f32, c.w as f32).normalize()
 }
 fn nrot(q: Rotation) -> UnitQuaternion<f64> {
-    UnitQuaternion::new_normalize(nalgebra::Quaternion::new(q.w as f64, q.x as f64, q.y as f64, q.z as f64))
+    UnitQuaternion::new_normalize(nalgebra::Quaternion::new(
+        q.w as f64, q.x as f64, q.y as f64, q.z as f64,
+    ))
 }
 fn pose(iso: &Isometry3<f64>) -> Pose {
     Pose::from_parts(v3(iso.translation.vector), rot(&iso.rotation))
@@ -145,12 +147,22 @@ fn pose(iso: &Isometry3<f64>) -> Pose {
 fn collider_for(shape: &LinkShape) -> ColliderBuilder {
     let builder = match shape.kind {
         ShapeKind::Box { half_extents: h } => ColliderBuilder::cuboid(h[0], h[1], h[2]),
-        ShapeKind::Capsule { radius, half_height } => ColliderBuilder::capsule_z(half_height, radius),
+        ShapeKind::Capsule {
+            radius,
+            half_height,
+        } => ColliderBuilder::capsule_z(half_height, radius),
         ShapeKind::Sphere { radius } => ColliderBuilder::ball(radius),
         // Rapier's cylinders stand along y; ours along z.
-        ShapeKind::Cylinder { radius, half_height } => {
+        ShapeKind::Cylinder {
+            radius,
+            half_height,
+        } => {
             return ColliderBuilder::cylinder(half_height, radius).position(pose(
-                &(shape.origin * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2)),
+                &(shape.origin
+                    * UnitQuaternion::from_axis_angle(
+                        &Vector3::x_axis(),
+                        std::f64::consts::FRAC_PI_2,
+                    )),
             ))
         }
     };
@@ -173,14 +185,19 @@ impl World {
         physics.gravity = Vector::new(0.0, 0.0, -9.81);
         physics.integration_parameters.dt = PHYSICS_DT as f32;
         // Keep resting contacts within about a millimetre (the default allows 5 mm).
-        physics.integration_parameters.normalized_allowed_linear_error = 0.001;
+        physics
+            .integration_parameters
+            .normalized_allowed_linear_error = 0.001;
         // Speculative contacts reach only 2 mm (default 20 mm): with the default, an open
         // finger passing 2 cm beside the block's top edge got contacts that held the
         // gripper up (issue found by the pick-and-place expert; see tests).
-        physics.integration_parameters.normalized_prediction_distance = 0.002;
+        physics
+            .integration_parameters
+            .normalized_prediction_distance = 0.002;
         // Stiffer contacts than Rapier's defaults (30 Hz, damping ratio 10): 120 Hz, 5, so that a
         // squeezed block is not sunk into by the fingers.
-        physics.integration_parameters.contact_softness = SpringCoefficients::new(CONTACT_HZ, CONTACT_DAMPING);
+        physics.integration_parameters.contact_softness =
+            SpringCoefficients::new(CONTACT_HZ, CONTACT_DAMPING);
 
         let table = params.table;
         let table_body = physics.insert_body(RigidBodyBuilder::fixed());
@@ -214,8 +231,13 @@ impl World {
                     .can_sleep(false),
             );
             let collider = match shape {
-                ObjectShape::Cube { half } => ColliderBuilder::cuboid(half as f32, half as f32, half as f32),
-                ObjectShape::Puck { radius, half_height } => ColliderBuilder::cylinder(half_height as f32, radius as f32)
+                ObjectShape::Cube { half } => {
+                    ColliderBuilder::cuboid(half as f32, half as f32, half as f32)
+                }
+                ObjectShape::Puck {
+                    radius,
+                    half_height,
+                } => ColliderBuilder::cylinder(half_height as f32, radius as f32)
                     .rotation(Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0)),
             };
             physics.insert_collider(
@@ -254,8 +276,12 @@ impl World {
             // Fetch's block_gripper: fingers held at 0; they are part of the palm body.
             for (i, finger) in arm.fingers.iter().enumerate() {
                 for shape in &finger.shapes {
-                    let placed = LinkShape { origin: finger.origin * shape.origin, kind: shape.kind };
-                    physics.insert_collider(finger_collider(&placed, i).density(0.0), Some(gripper));
+                    let placed = LinkShape {
+                        origin: finger.origin * shape.origin,
+                        kind: shape.kind,
+                    };
+                    physics
+                        .insert_collider(finger_collider(&placed, i).density(0.0), Some(gripper));
                 }
             }
             None
@@ -274,7 +300,10 @@ impl World {
                 );
                 let volume = finger.shapes.len() as f32;
                 for shape in &finger.shapes {
-                    physics.insert_collider(finger_collider(shape, i).mass(finger.mass as f32 / volume), Some(body));
+                    physics.insert_collider(
+                        finger_collider(shape, i).mass(finger.mass as f32 / volume),
+                        Some(body),
+                    );
                 }
                 let joint = PrismaticJointBuilder::new(v3(finger.axis))
                     .local_anchor1(v3(finger.origin.translation.vector))
@@ -287,14 +316,20 @@ impl World {
                 joints.push(physics.insert_impulse_joint(gripper, body, joint));
                 bodies.push(body);
             }
-            Some(Fingers { bodies: [bodies[0], bodies[1]], joints: [joints[0], joints[1]] })
+            Some(Fingers {
+                bodies: [bodies[0], bodies[1]],
+                joints: [joints[0], joints[1]],
+            })
         };
 
         let base_xyz = params.base_position();
         let base = Isometry3::translation(base_xyz[0], base_xyz[1], base_xyz[2]);
         let base_body = physics.insert_body(RigidBodyBuilder::fixed().pose(pose(&base)));
         for (_, shape) in &arm.base_shapes {
-            physics.insert_collider(collider_for(shape).collision_groups(groups::arm()), Some(base_body));
+            physics.insert_collider(
+                collider_for(shape).collision_groups(groups::arm()),
+                Some(base_body),
+            );
         }
         let (frames, _) = kinematics::forward(&arm, &base, &state.q);
         let arm_links = arm
@@ -302,9 +337,13 @@ impl World {
             .iter()
             .zip(&frames)
             .map(|(joint, frame)| {
-                let body = physics.insert_body(RigidBodyBuilder::kinematic_position_based().pose(pose(frame)));
+                let body = physics
+                    .insert_body(RigidBodyBuilder::kinematic_position_based().pose(pose(frame)));
                 for shape in &joint.shapes {
-                    physics.insert_collider(collider_for(shape).collision_groups(groups::arm()), Some(body));
+                    physics.insert_collider(
+                        collider_for(shape).collision_groups(groups::arm()),
+                        Some(body),
+                    );
                 }
                 body
             })
@@ -367,7 +406,9 @@ impl World {
 
     /// Finger joint positions and velocities (right, left): opening of each finger (m).
     pub fn fingers(&self) -> ([f64; 2], [f64; 2]) {
-        let Some(f) = &self.fingers else { return ([0.0; 2], [0.0; 2]) };
+        let Some(f) = &self.fingers else {
+            return ([0.0; 2], [0.0; 2]);
+        };
         let palm = self.body(self.gripper);
         let palm_pose = palm.position();
         let mut q = [0.0; 2];
@@ -416,7 +457,12 @@ impl World {
             let mirror_error = 0.5 * (q[i] - q[1 - i]);
             let target = (self.finger_command - mirror_error) as f32;
             if let Some(joint) = self.physics.impulse_joints.get_mut(joints[i], true) {
-                joint.data.set_motor_position(JointAxis::LinX, target, FINGER_STIFFNESS, FINGER_DAMPING);
+                joint.data.set_motor_position(
+                    JointAxis::LinX,
+                    target,
+                    FINGER_STIFFNESS,
+                    FINGER_DAMPING,
+                );
             }
         }
     }
@@ -425,7 +471,8 @@ impl World {
     pub fn physics_step(&mut self) {
         let p = self.grip_position();
         let v = self.grip_velocity();
-        let accel = (self.grip_target - p) * (TRACK_OMEGA * TRACK_OMEGA) - v * (2.0 * TRACK_ZETA * TRACK_OMEGA);
+        let accel = (self.grip_target - p) * (TRACK_OMEGA * TRACK_OMEGA)
+            - v * (2.0 * TRACK_ZETA * TRACK_OMEGA);
         let v_new = v + accel * PHYSICS_DT;
         self.physics.bodies[self.gripper].set_linvel(v3(v_new), true);
         self.drive_fingers();
@@ -435,8 +482,18 @@ impl World {
     /// Places the arm's links on the gripper by inverse kinematics. Returns the IK's
     /// remaining position error (m).
     pub fn follow_gripper(&mut self, settings: &IkSettings) -> f64 {
-        let target = Isometry3::from_parts(Translation3::from(nv(self.body(self.gripper).translation())), gripper_rotation());
-        let err = kinematics::solve(&self.arm, &self.base, &target, &mut self.q, &self.q_rest, settings);
+        let target = Isometry3::from_parts(
+            Translation3::from(nv(self.body(self.gripper).translation())),
+            gripper_rotation(),
+        );
+        let err = kinematics::solve(
+            &self.arm,
+            &self.base,
+            &target,
+            &mut self.q,
+            &self.q_rest,
+            settings,
+        );
         let (frames, _) = kinematics::forward(&self.arm, &self.base, &self.q);
         for (handle, frame) in self.arm_links.iter().zip(&frames) {
             self.physics.bodies[*handle].set_next_kinematic_position(pose(frame));
@@ -461,38 +518,80 @@ impl World {
         let t = self.params.table;
         out.push(instance(
             "table".into(),
-            ShapeKind::Box { half_extents: t.half_extents.map(|x| x as f32) },
+            ShapeKind::Box {
+                half_extents: t.half_extents.map(|x| x as f32),
+            },
             &Isometry3::translation(t.center[0], t.center[1], t.center[2]),
             [0.62, 0.47, 0.33, 1.0],
         ));
         for (i, (link, shape)) in self.arm.base_shapes.iter().enumerate() {
-            out.push(instance(format!("arm/{link}/{i}"), shape.kind, &(self.base * shape.origin), [0.75, 0.75, 0.78, 1.0]));
+            out.push(instance(
+                format!("arm/{link}/{i}"),
+                shape.kind,
+                &(self.base * shape.origin),
+                [0.75, 0.75, 0.78, 1.0],
+            ));
         }
         let (frames, _) = kinematics::forward(&self.arm, &self.base, &self.q);
         for (joint, frame) in self.arm.chain.iter().zip(&frames) {
             for (i, shape) in joint.shapes.iter().enumerate() {
-                let color = if joint.link_name.contains("roll") { [0.85, 0.85, 0.88, 1.0] } else { [0.25, 0.35, 0.65, 1.0] };
-                out.push(instance(format!("arm/{}/{i}", joint.link_name), shape.kind, &(frame * shape.origin), color));
+                let color = if joint.link_name.contains("roll") {
+                    [0.85, 0.85, 0.88, 1.0]
+                } else {
+                    [0.25, 0.35, 0.65, 1.0]
+                };
+                out.push(instance(
+                    format!("arm/{}/{i}", joint.link_name),
+                    shape.kind,
+                    &(frame * shape.origin),
+                    color,
+                ));
             }
         }
         let palm = self.body(self.gripper).position();
-        let palm_iso = Isometry3::from_parts(Translation3::from(nv(palm.translation)), nrot(palm.rotation));
+        let palm_iso = Isometry3::from_parts(
+            Translation3::from(nv(palm.translation)),
+            nrot(palm.rotation),
+        );
         for (i, shape) in self.arm.gripper_shapes.iter().enumerate() {
-            out.push(instance(format!("gripper/palm/{i}"), shape.kind, &(palm_iso * shape.origin), [0.2, 0.2, 0.22, 1.0]));
+            out.push(instance(
+                format!("gripper/palm/{i}"),
+                shape.kind,
+                &(palm_iso * shape.origin),
+                [0.2, 0.2, 0.22, 1.0],
+            ));
         }
         let (q, _) = self.fingers();
         for (f, finger) in self.arm.fingers.iter().enumerate() {
             let local = finger.origin * Translation3::from(finger.axis * q[f]);
             for (i, shape) in finger.shapes.iter().enumerate() {
-                out.push(instance(format!("gripper/finger{f}/{i}"), shape.kind, &(palm_iso * local * shape.origin), [0.1, 0.1, 0.1, 1.0]));
+                out.push(instance(
+                    format!("gripper/finger{f}/{i}"),
+                    shape.kind,
+                    &(palm_iso * local * shape.origin),
+                    [0.1, 0.1, 0.1, 1.0],
+                ));
             }
         }
         if let (Some(o), Some(shape)) = (self.object_state(), self.params.object) {
             let kind = match shape {
-                ObjectShape::Cube { half } => ShapeKind::Box { half_extents: [half as f32; 3] },
-                ObjectShape::Puck { radius, half_height } => ShapeKind::Cylinder { radius: radius as f32, half_height: half_height as f32 },
+                ObjectShape::Cube { half } => ShapeKind::Box {
+                    half_extents: [half as f32; 3],
+                },
+                ObjectShape::Puck {
+                    radius,
+                    half_height,
+                } => ShapeKind::Cylinder {
+                    radius: radius as f32,
+                    half_height: half_height as f32,
+                },
             };
-            out.push(instance("object".into(), kind, &Isometry3::from_parts(Translation3::from(o.position), o.rotation), [0.95, 0.75, 0.1, 1.0]));
+            out.push(instance(
+                "object".into(),
+                kind,
+                &Isometry3::from_parts(Translation3::from(o.position), o.rotation),
+                [0.95, 0.75, 0.1, 1.0],
+            ));
         }
         out
     }
@@ -500,14 +599,29 @@ impl World {
     /// Whether any arm link (base and torso excluded) overlaps the table.
     pub fn arm_intersects_table(&self) -> bool {
         let t = self.params.table;
-        let table_shape = Cuboid::new(Vector::new(t.half_extents[0] as f32, t.half_extents[1] as f32, t.half_extents[2] as f32));
-        let table_pose = Pose::from_translation(Vector::new(t.center[0] as f32, t.center[1] as f32, t.center[2] as f32));
+        let table_shape = Cuboid::new(Vector::new(
+            t.half_extents[0] as f32,
+            t.half_extents[1] as f32,
+            t.half_extents[2] as f32,
+        ));
+        let table_pose = Pose::from_translation(Vector::new(
+            t.center[0] as f32,
+            t.center[1] as f32,
+            t.center[2] as f32,
+        ));
         let (frames, _) = kinematics::forward(&self.arm, &self.base, &self.q);
         self.arm.chain.iter().zip(&frames).any(|(joint, frame)| {
             joint.shapes.iter().any(|s| {
                 let c = collider_for(s).build();
                 let world = pose(frame) * *c.position();
-                rapier3d::parry::query::intersection_test(&table_pose, &table_shape, &world, c.shape()).map(|hit| hit.intersecting).unwrap_or(false)
+                rapier3d::parry::query::intersection_test(
+                    &table_pose,
+                    &table_shape,
+                    &world,
+                    c.shape(),
+                )
+                .map(|hit| hit.intersecting)
+                .unwrap_or(false)
             })
         })
     }
@@ -524,4 +638,3 @@ fn instance(name: String, kind: ShapeKind, iso: &Isometry3<f64>, color: [f32; 4]
         color,
     }
 }
-

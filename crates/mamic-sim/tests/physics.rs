@@ -13,16 +13,27 @@ fn fetch_initial_positions_are_reproduced() {
         (SceneKind::Reach, [1.3418, 0.7491, 0.5347], None),
         (SceneKind::Push, [1.3455, 0.7490, 0.4136], Some(0.4247)),
         (SceneKind::Slide, [0.9927, 0.7490, 0.4127], Some(0.4140)),
-        (SceneKind::PickAndPlace, [1.3419, 0.7491, 0.5347], Some(0.4247)),
+        (
+            SceneKind::PickAndPlace,
+            [1.3419, 0.7491, 0.5347],
+            Some(0.4247),
+        ),
     ];
     for (kind, grip, height) in cases {
         let e = env(kind);
         let g = e.initial_gripper_position();
         for i in 0..3 {
-            assert!((g[i] - grip[i]).abs() < 0.003, "{kind:?}: initial grip {g:?}, Fetch {grip:?}");
+            assert!(
+                (g[i] - grip[i]).abs() < 0.003,
+                "{kind:?}: initial grip {g:?}, Fetch {grip:?}"
+            );
         }
         if let Some(h) = height {
-            assert!((e.height_offset() - h).abs() < 0.007, "{kind:?}: height offset {}, Fetch {h}", e.height_offset());
+            assert!(
+                (e.height_offset() - h).abs() < 0.007,
+                "{kind:?}: height offset {}, Fetch {h}",
+                e.height_offset()
+            );
         }
     }
 }
@@ -52,19 +63,32 @@ fn gripper_tracks_its_target_like_fetch() {
         prev = p;
     }
     // Fetch: 0.022-0.029 on the first step from rest, then 0.031-0.033 per step.
-    assert!((0.020..0.030).contains(&travel[0]), "first step {}", travel[0]);
+    assert!(
+        (0.020..0.030).contains(&travel[0]),
+        "first step {}",
+        travel[0]
+    );
     for d in &travel[2..] {
-        assert!((0.031..0.033).contains(d), "steady travel {d} per step ({travel:?})");
+        assert!(
+            (0.031..0.033).contains(d),
+            "steady travel {d} per step ({travel:?})"
+        );
     }
     // A point target is reached and held.
     let target = [1.30, 0.70, 0.60];
     for _ in 0..30 {
         let p = e.world().grip_position();
-        let a: Vec<f64> = (0..3).map(|i| ((target[i] - p[i]) * 20.0).clamp(-1.0, 1.0)).chain([0.0]).collect();
+        let a: Vec<f64> = (0..3)
+            .map(|i| ((target[i] - p[i]) * 20.0).clamp(-1.0, 1.0))
+            .chain([0.0])
+            .collect();
         e.step(&a).unwrap();
     }
     let p = e.world().grip_position();
-    assert!(mamic_sim::env::goal_distance(p.as_slice(), &target) < 0.005, "gripper at {p:?}, target {target:?}");
+    assert!(
+        mamic_sim::env::goal_distance(p.as_slice(), &target) < 0.005,
+        "gripper at {p:?}, target {target:?}"
+    );
 }
 
 #[test]
@@ -89,7 +113,10 @@ fn grasped_block_is_lifted_and_held() {
     let mut act = |e: &mut FetchEnv, target: [f64; 3], grip: f64, steps: usize| {
         for _ in 0..steps {
             let p = e.world().grip_position();
-            let a: Vec<f64> = (0..3).map(|i| ((target[i] - p[i]) * 20.0).clamp(-1.0, 1.0)).chain([grip]).collect();
+            let a: Vec<f64> = (0..3)
+                .map(|i| ((target[i] - p[i]) * 20.0).clamp(-1.0, 1.0))
+                .chain([grip])
+                .collect();
             e.step(&a).unwrap();
         }
     };
@@ -102,8 +129,15 @@ fn grasped_block_is_lifted_and_held() {
         act(&mut e, lifted, -1.0, 1);
         let o = e.observe().observation;
         let offset = mamic_sim::env::goal_distance(&o[0..3], &o[3..6]);
-        assert!(offset < 0.02, "t{t}: block {offset} m from the grip point: dropped");
-        assert!(o[5] > obj0[2] + 0.13, "t{t}: block at z {}, not lifted", o[5]);
+        assert!(
+            offset < 0.02,
+            "t{t}: block {offset} m from the grip point: dropped"
+        );
+        assert!(
+            o[5] > obj0[2] + 0.13,
+            "t{t}: block at z {}, not lifted",
+            o[5]
+        );
     }
 }
 
@@ -116,7 +150,10 @@ fn push_travel(kind: SceneKind) -> f64 {
     let mut go = |e: &mut FetchEnv, target: [f64; 3], steps: usize| {
         for _ in 0..steps {
             let p = e.world().grip_position();
-            let a: Vec<f64> = (0..3).map(|i| ((target[i] - p[i]) * 20.0).clamp(-1.0, 1.0)).chain([0.0]).collect();
+            let a: Vec<f64> = (0..3)
+                .map(|i| ((target[i] - p[i]) * 20.0).clamp(-1.0, 1.0))
+                .chain([0.0])
+                .collect();
             e.step(&a).unwrap();
         }
     };
@@ -137,7 +174,10 @@ fn push_travel(kind: SceneKind) -> f64 {
 fn puck_slides_further_than_block() {
     let block = push_travel(SceneKind::Push);
     let puck = push_travel(SceneKind::Slide);
-    assert!(puck > 3.0 * block && puck > 0.1, "puck {puck} m, block {block} m");
+    assert!(
+        puck > 3.0 * block && puck > 0.1,
+        "puck {puck} m, block {block} m"
+    );
 }
 
 #[test]
@@ -160,7 +200,10 @@ fn receptor_activates_only_when_the_object_passes_through() {
     // object has been inside the site, and then stays on.
     let mut activated_episodes = 0;
     let mut direct_unrewarded = 0;
-    for (expert_kind, seeds) in [(SceneKind::Receptor, 0..10), (SceneKind::PickAndPlace, 0..10)] {
+    for (expert_kind, seeds) in [
+        (SceneKind::Receptor, 0..10),
+        (SceneKind::PickAndPlace, 0..10),
+    ] {
         let mut expert = expert_for(expert_kind);
         for seed in seeds {
             let t = run_episode(&mut e, expert.as_mut(), seed).unwrap();
@@ -170,23 +213,40 @@ fn receptor_activates_only_when_the_object_passes_through() {
                 if on {
                     assert!(flag, "seed {seed}: the flag turned off again");
                 } else if flag {
-                    assert!(inside(o, 0.03), "seed {seed} step {i}: activated while the object is outside the receptor");
+                    assert!(
+                        inside(o, 0.03),
+                        "seed {seed} step {i}: activated while the object is outside the receptor"
+                    );
                 }
                 if inside(o, 0.0) && i > 0 {
-                    assert!(flag, "seed {seed} step {i}: object inside the receptor but not activated");
+                    assert!(
+                        flag,
+                        "seed {seed} step {i}: object inside the receptor but not activated"
+                    );
                 }
                 on = flag;
             }
             activated_episodes += on as usize;
             for (i, o) in t.observations.iter().enumerate().skip(1) {
-                let close = mamic_sim::env::goal_distance(&t.achieved_goals[i], &t.desired_goals[i]) < 0.05;
+                let close =
+                    mamic_sim::env::goal_distance(&t.achieved_goals[i], &t.desired_goals[i]) < 0.05;
                 if close && o[28] == 0.0 {
-                    assert_eq!(t.rewards[i - 1], -1.0, "rewarded at the target without passing the receptor");
+                    assert_eq!(
+                        t.rewards[i - 1],
+                        -1.0,
+                        "rewarded at the target without passing the receptor"
+                    );
                     direct_unrewarded += 1;
                 }
             }
         }
     }
-    assert!(activated_episodes >= 5, "the receptor expert activated the receptor in {activated_episodes} episodes");
-    assert!(direct_unrewarded > 0, "no episode reached the target without the receptor: the check was not exercised");
+    assert!(
+        activated_episodes >= 5,
+        "the receptor expert activated the receptor in {activated_episodes} episodes"
+    );
+    assert!(
+        direct_unrewarded > 0,
+        "no episode reached the target without the receptor: the check was not exercised"
+    );
 }

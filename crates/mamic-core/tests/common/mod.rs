@@ -21,13 +21,22 @@ pub struct PointMass {
 
 impl Default for PointMass {
     fn default() -> Self {
-        PointMass { position: [0.0; 3], goal: [0.0; 3], rng: Rng::new(0), steps: 0 }
+        PointMass {
+            position: [0.0; 3],
+            goal: [0.0; 3],
+            rng: Rng::new(0),
+            steps: 0,
+        }
     }
 }
 
 impl PointMass {
     fn obs(&self) -> GoalObs {
-        GoalObs { observation: self.position.to_vec(), achieved_goal: self.position, desired_goal: self.goal }
+        GoalObs {
+            observation: self.position.to_vec(),
+            achieved_goal: self.position,
+            desired_goal: self.goal,
+        }
     }
 }
 
@@ -55,9 +64,23 @@ impl GoalEnv for PointMass {
         self.steps += 1;
         let obs = self.obs();
         let reward = sparse_reward(&obs.achieved_goal, &obs.desired_goal, THRESHOLD, None);
-        Ok(Step { obs, reward, terminated: false, truncated: self.steps >= HORIZON, info: StepInfo { is_success: reward == 0.0, receptor_activated: None } })
+        Ok(Step {
+            obs,
+            reward,
+            terminated: false,
+            truncated: self.steps >= HORIZON,
+            info: StepInfo {
+                is_success: reward == 0.0,
+                receptor_activated: None,
+            },
+        })
     }
-    fn compute_reward(&self, achieved: &[f64], desired: &[f64], info: &RewardInfo) -> mamic_sim::Result<Vec<f64>> {
+    fn compute_reward(
+        &self,
+        achieved: &[f64],
+        desired: &[f64],
+        info: &RewardInfo,
+    ) -> mamic_sim::Result<Vec<f64>> {
         mamic_sim::env::compute_reward_batch(THRESHOLD, false, achieved, desired, info)
     }
 }
@@ -80,5 +103,6 @@ pub fn point_mass_config(algo: mamic_core::Algo, seed: u64) -> mamic_core::Train
 }
 
 pub fn point_mass_envs(n: usize) -> mamic_sim::vec_env::VecEnv<PointMass> {
-    mamic_sim::vec_env::VecEnv::from_envs((0..n).map(|_| PointMass::default()).collect(), 1).expect("at least one env")
+    mamic_sim::vec_env::VecEnv::from_envs((0..n).map(|_| PointMass::default()).collect(), 1)
+        .expect("at least one env")
 }
