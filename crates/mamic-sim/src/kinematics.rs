@@ -6,9 +6,7 @@
 //! previous solution, with a null-space pull towards a rest posture so that the
 //! redundant (7th) degree of freedom stays put (elbow up, away from the table).
 use crate::arm_model::ArmModel;
-use nalgebra::{
-    DMatrix, DVector, Isometry3, Matrix3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6,
-};
+use nalgebra::{Isometry3, Matrix3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
 
 /// World poses of every chain link and of the gripper link for joint positions `q`.
 pub fn forward(
@@ -16,16 +14,28 @@ pub fn forward(
     base: &Isometry3<f64>,
     q: &[f64],
 ) -> (Vec<Isometry3<f64>>, Isometry3<f64>) {
-    let mut frame = *base;
     let mut links = Vec::with_capacity(arm.chain.len());
+    let tip = forward_into(arm, base, q, &mut links);
+    (links, tip)
+}
+
+/// [`forward`] into a caller's buffer (the IK runs it every iteration); returns the
+/// gripper link's pose.
+fn forward_into(
+    arm: &ArmModel,
+    base: &Isometry3<f64>,
+    q: &[f64],
+    links: &mut Vec<Isometry3<f64>>,
+) -> Isometry3<f64> {
+    links.clear();
+    let mut frame = *base;
     for (joint, &angle) in arm.chain.iter().zip(q) {
         let rot =
             UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_unchecked(joint.axis), angle);
         frame = frame * joint.origin * Isometry3::from_parts(Translation3::identity(), rot);
         links.push(frame);
     }
-    let tip = frame * arm.gripper_offset;
-    (links, tip)
+    frame * arm.gripper_offset
 }
 
 /// Settings of the IK solver.
@@ -72,39 +82,42 @@ pub fn solve(
     settings: &IkSettings,
 ) -> f64 {
     let n = arm.chain.len();
-    let mut jac = DMatrix::<f64>::zeros(6, n);
+    let mut links = Vec::with_capacity(n);
+    // The Jacobian, column by column (6 x n, one column per joint), and the pull
+    // towards the rest posture.
+    let mut jac = vec![Vector6::<f64>::zeros(); n];
+    let mut pull = vec![0.0; n];
     let mut pos_err = f64::INFINITY;
     for rest_gain in [settings.rest_gain, 0.0] {
         for _ in 0..settings.max_iterations {
-            let (links, tip) = forward(arm, base, q);
+            let tip = forward_into(arm, base, q, &mut links);
             let dp = target.translation.vector - tip.translation.vector;
             let dr = orientation_error(&tip.rotation, &target.rotation);
             pos_err = dp.norm();
             if pos_err < settings.tolerance && dr.norm() < settings.tolerance {
                 break;
             }
-            for (i, (joint, frame)) in arm.chain.iter().zip(&links).enumerate() {
-                let axis = frame.rotation * joint.axis;
-                let lin = axis.cross(&(tip.translation.vector - frame.translation.vector));
-                jac.fixed_view_mut::<3, 1>(0, i).copy_from(&lin);
-                jac.fixed_view_mut::<3, 1>(3, i).copy_from(&axis);
-            }
             let err = Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z);
-            // dq = J^T (J J^T + lambda^2 I)^-1 e
-            let jjt: Matrix6<f64> = (&jac * jac.transpose())
-                .fixed_view::<6, 6>(0, 0)
-                .into_owned()
-                + Matrix6::identity() * settings.damping * settings.damping;
-            let Some(inv) = jjt.try_inverse() else { break };
-            let pinv = jac.transpose() * DMatrix::from_column_slice(6, 6, inv.as_slice());
-            let mut dq = &pinv * DVector::from_column_slice(err.as_slice());
-            // Null-space pull towards the rest posture: (I - J+ J) k (rest - q).
-            let pull =
-                DVector::from_iterator(n, q.iter().zip(rest).map(|(qi, ri)| rest_gain * (ri - qi)));
-            let null = DMatrix::<f64>::identity(n, n) - &pinv * &jac;
-            dq += null * pull;
+            // Damped least squares with the rest pull k (rest - q) in the null space:
+            //   dq = J+ e + (I - J+ J) pull,  J+ = J^T (J J^T + lambda^2 I)^-1
+            //      = J^T (J J^T + lambda^2 I)^-1 (e - J pull) + pull,
+            // one 6 x 6 Cholesky solve instead of an inverse and n x n products.
+            let mut jjt = Matrix6::identity() * (settings.damping * settings.damping);
+            let mut j_pull = Vector6::zeros();
+            for i in 0..n {
+                let axis = links[i].rotation * arm.chain[i].axis;
+                let lin = axis.cross(&(tip.translation.vector - links[i].translation.vector));
+                jac[i] = Vector6::new(lin.x, lin.y, lin.z, axis.x, axis.y, axis.z);
+                pull[i] = rest_gain * (rest[i] - q[i]);
+                jjt.ger(1.0, &jac[i], &jac[i], 1.0);
+                j_pull += jac[i] * pull[i];
+            }
+            let Some(cholesky) = jjt.cholesky() else {
+                break;
+            };
+            let y = cholesky.solve(&(err - j_pull));
             for (i, joint) in arm.chain.iter().enumerate() {
-                q[i] = (q[i] + dq[i]).clamp(joint.lower, joint.upper);
+                q[i] = (q[i] + jac[i].dot(&y) + pull[i]).clamp(joint.lower, joint.upper);
             }
         }
         // Retry only where the pull is what holds the arm back: a joint pressed against
