@@ -1,6 +1,12 @@
 //! `mamic._mamic`: the Rust side of the Python module. It exposes mamic-sim's goal envs
 //! with numpy in and out and no per-element Python work; `python/mamic` wraps them as
 //! gymnasium environments. It links no libtorch: importing mamic needs no PyTorch.
+
+/// Rust-side allocations of the module (Rapier's, every physics step) go to mimalloc, as
+/// in the `mamic` binary: glibc malloc made the env threads contend.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use mamic_sim::env::{compute_reward_batch, ACTION_SIZE};
 use mamic_sim::render::{render_rgb, RenderOptions};
 use mamic_sim::rng::derive_seed;

@@ -11,6 +11,7 @@ pub mod render;
 pub mod rng;
 pub mod scene;
 pub mod snapshot;
+pub mod spin_pool;
 pub mod trajectory;
 pub mod vec_env;
 pub mod world;

@@ -4,20 +4,22 @@
 //! run is reproducible whatever the thread count: each env's trajectory depends only
 //! on its own seed and actions.
 //!
-//! The threads are a persistent pool (rayon) owned by the vectorised env: a step hands
-//! each thread one contiguous chunk of envs. Spawning threads for every step, as this
-//! did before, cost tens of microseconds per thread per step, a tenth of a step's work.
+//! The threads are a persistent pool ([`SpinPool`]) owned by the vectorised env; the
+//! calling thread is one of them. Spawning threads for every step, as this did first,
+//! cost tens of microseconds per thread per step, a tenth of a step's work; a rayon
+//! pool lost about as much to waking its sleeping threads (see `spin_pool`).
 use crate::env::{FetchEnv, GoalEnv, GoalObs, RewardInfo, Step};
 use crate::error::{Result, SimError};
 use crate::rng::derive_seed;
 use crate::scene::SceneConfig;
-use rayon::prelude::*;
+use crate::spin_pool::SpinPool;
+use std::sync::Mutex;
 
 /// Any goal env can be vectorised; the Fetch-like env is the default.
 pub struct VecEnv<E: GoalEnv = FetchEnv> {
     envs: Vec<E>,
     /// None when everything runs on the caller's thread.
-    pool: Option<rayon::ThreadPool>,
+    pool: Option<SpinPool>,
 }
 
 /// The number of cores this process may use (1 if unknown): the default thread count.
@@ -29,16 +31,12 @@ pub fn available_cores() -> usize {
 
 /// A pool of `threads` threads for `n` envs, or None when one thread would do. If the
 /// OS refuses the threads, the envs run on the caller's thread: same results, slower.
-fn pool_for(n: usize, threads: usize) -> Option<rayon::ThreadPool> {
+fn pool_for(n: usize, threads: usize) -> Option<SpinPool> {
     let threads = threads.min(n);
     if threads <= 1 {
         return None;
     }
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .thread_name(|i| format!("mamic-env-{i}"))
-        .build()
-        .ok()
+    SpinPool::new(threads)
 }
 
 impl VecEnv<FetchEnv> {
@@ -97,11 +95,13 @@ impl<E: GoalEnv> VecEnv<E> {
     }
     /// Threads the envs are stepped on.
     pub fn threads(&self) -> usize {
-        self.pool.as_ref().map_or(1, |p| p.current_num_threads())
+        self.pool.as_ref().map_or(1, SpinPool::threads)
     }
 
-    /// Applies `f` to every env and its input, on the pool's threads (one contiguous
-    /// chunk per thread); results in env order.
+    /// Applies `f` to every env and its input, on the pool's threads: one contiguous
+    /// chunk of envs per thread (tried: one env at a time to whichever thread is free,
+    /// which balances better but moves envs between cores; 1.66-1.70x against 1.71-1.75x
+    /// on push with 4 envs per thread). Results in env order.
     fn map_envs<I: Sync, T: Send>(
         &mut self,
         inputs: &[I],
@@ -115,19 +115,28 @@ impl<E: GoalEnv> VecEnv<E> {
                 .map(|(e, x)| f(e, x))
                 .collect();
         };
-        let chunk = self.envs.len().div_ceil(pool.current_num_threads());
-        pool.install(|| {
-            self.envs
-                .par_chunks_mut(chunk)
-                .zip(inputs.par_chunks(chunk))
-                .flat_map_iter(|(envs, xs)| {
-                    envs.iter_mut()
-                        .zip(xs)
-                        .map(|(e, x)| f(e, x))
-                        .collect::<Vec<_>>()
-                })
-                .collect()
-        })
+        // One slot per chunk, each taken by exactly one task: the mutexes are never
+        // contended, they only let the tasks share the slots safely.
+        let chunk = self.envs.len().div_ceil(pool.threads());
+        let slots: Vec<Mutex<(&mut [E], &[I], Vec<T>)>> = self
+            .envs
+            .chunks_mut(chunk)
+            .zip(inputs.chunks(chunk))
+            .map(|(e, x)| Mutex::new((e, x, Vec::new())))
+            .collect();
+        pool.run(slots.len(), &|i| {
+            let mut slot = slots[i].lock().unwrap_or_else(|e| e.into_inner());
+            let (envs, xs, out) = &mut *slot;
+            *out = envs
+                .iter_mut()
+                .zip(xs.iter())
+                .map(|(e, x)| f(e, x))
+                .collect();
+        });
+        slots
+            .into_iter()
+            .flat_map(|slot| slot.into_inner().unwrap_or_else(|e| e.into_inner()).2)
+            .collect()
     }
 
     /// Resets every env; with Some(seed), env i is reseeded with `derive_seed(seed, i)`.
