@@ -1,6 +1,6 @@
 //! `mamic bench sim`: env steps/s with random actions, one thread and N threads.
 use crate::{random_steps_per_second, vec_steps_per_second};
-use anyhow::Result;
+use anyhow::{Context, Result};
 use mamic_sim::expert::{expert_for, run_episode};
 use mamic_sim::vec_env::VecEnv;
 use mamic_sim::{AirGoals, FetchEnv, SceneConfig, SceneKind};
@@ -50,15 +50,22 @@ fn all_scene_configs() -> Vec<SceneConfig> {
     configs
 }
 
-pub fn experts(episodes: u64) -> Result<()> {
+pub fn experts(episodes: u64, first_seed: u64) -> Result<()> {
     anyhow::ensure!(episodes > 0, "--episodes must be at least 1");
-    println!("| scene | expert success ({episodes} episodes, seeds 0..{episodes}) |");
+    let seeds = first_seed
+        ..first_seed
+            .checked_add(episodes)
+            .context("--first-seed + --episodes overflows u64")?;
+    println!(
+        "| scene | expert success ({episodes} episodes, seeds {}..{}) |",
+        seeds.start, seeds.end
+    );
     println!("|---|---|");
     for config in all_scene_configs() {
         let mut env = FetchEnv::new(config.clone());
         let mut expert = expert_for(config.kind);
         let mut successes = 0u64;
-        for seed in 0..episodes {
+        for seed in seeds.clone() {
             successes += run_episode(&mut env, expert.as_mut(), seed)?.succeeded() as u64;
         }
         println!(

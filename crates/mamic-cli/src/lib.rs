@@ -88,9 +88,13 @@ enum BenchWhat {
     Learner(bench::LearnerArgs),
     /// Success rate of the scripted expert of every scene (success at the last step).
     Experts {
-        /// Episodes per scene (seeds 0..N).
+        /// Episodes per scene (seeds FIRST_SEED..FIRST_SEED+N).
         #[arg(long, default_value_t = 200)]
         episodes: u64,
+        /// Seed of the first episode: e.g. 1000 measures on seeds the experts were not
+        /// tuned on (they were tuned on 0..200).
+        #[arg(long, default_value_t = 0)]
+        first_seed: u64,
     },
 }
 
@@ -179,8 +183,12 @@ pub fn run(cli: Cli) -> Result<()> {
             bench::sim(&scene.config()?, seconds, repeats, threads)
         }
         Command::Bench {
-            what: BenchWhat::Experts { episodes },
-        } => bench::experts(episodes),
+            what:
+                BenchWhat::Experts {
+                    episodes,
+                    first_seed,
+                },
+        } => bench::experts(episodes, first_seed),
         Command::Bench {
             what: BenchWhat::Learner(args),
         } => bench::learner(args),
