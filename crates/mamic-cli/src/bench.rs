@@ -122,7 +122,7 @@ pub fn learner(args: LearnerArgs) -> Result<()> {
         u.flops_per_update / 1e6
     );
     println!(
-        "plain matmul of the same shapes: {:.1} GFLOP/s  -> updates reach {:.0} % of it",
+        "plain matmul of the same shapes (the better of one stream on all threads and two on half each): {:.1} GFLOP/s  -> updates reach {:.0} % of it",
         u.matmul_gflops,
         100.0 * u.update_gflops / u.matmul_gflops
     );

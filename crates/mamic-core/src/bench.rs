@@ -109,7 +109,7 @@ fn random_batch(obs_size: usize, batch: usize, rng: &mut Rng) -> TransitionBatch
 
 /// Times DDPG updates on a fixed batch, then the same GEMMs alone, each for about `seconds`.
 pub fn measure_updates(config: &TrainConfig, obs_size: usize, seconds: f64) -> UpdateFigures {
-    tch::set_num_threads(config.run.torch_threads.max(1) as i32);
+    let threads = config.run.torch_threads.max(1);
     let mut rng = Rng::new(7);
     let mut agent = Ddpg::new(
         &config.ddpg,
@@ -118,6 +118,7 @@ pub fn measure_updates(config: &TrainConfig, obs_size: usize, seconds: f64) -> U
         &mut rng,
         Device::Cpu,
     );
+    agent.use_threads(threads);
     let batch = random_batch(obs_size, config.ddpg.batch_size, &mut rng);
     agent.update_normalizers(&batch);
     for _ in 0..5 {
@@ -139,10 +140,10 @@ pub fn measure_updates(config: &TrainConfig, obs_size: usize, seconds: f64) -> U
     UpdateFigures {
         precision: matmul_kind(config),
         batch: config.ddpg.batch_size,
-        threads: tch::get_num_threads(),
+        threads: threads as i32,
         updates_per_second,
         update_gflops: updates_per_second * flops_per_update / 1e9,
-        matmul_gflops: matmul_rate(&gemms, seconds, matmul_kind(config)) / 1e9,
+        matmul_gflops: matmul_limit(&gemms, seconds, matmul_kind(config), threads) / 1e9,
         flops_per_update,
     }
 }
@@ -153,6 +154,25 @@ pub fn matmul_kind(config: &TrainConfig) -> Kind {
         crate::config::MatmulPrecision::F32 => Kind::Float,
         crate::config::MatmulPrecision::Bf16 => Kind::BFloat16,
     }
+}
+
+/// The best FLOP/s `threads` threads get out of the given GEMMs: back to back on all
+/// threads, or (with 2 or more) as two streams at once on half the threads each, as the
+/// update runs its critic and actor halves. Leaves libtorch's thread count as it found it.
+pub fn matmul_limit(gemms: &[Gemm], seconds: f64, kind: Kind, threads: usize) -> f64 {
+    let previous = tch::get_num_threads();
+    tch::set_num_threads(threads as i32);
+    let mut best = matmul_rate(gemms, seconds, kind);
+    if threads >= 2 {
+        tch::set_num_threads((threads / 2) as i32);
+        let two_streams: f64 = std::thread::scope(|s| {
+            let other = s.spawn(|| matmul_rate(gemms, seconds, kind));
+            matmul_rate(gemms, seconds, kind) + other.join().expect("matmul stream")
+        });
+        best = best.max(two_streams);
+    }
+    tch::set_num_threads(previous);
+    best
 }
 
 /// FLOP/s of running the given GEMMs back to back with plain `matmul` on prepared

@@ -9,6 +9,8 @@ use crate::nets::Mlp;
 use crate::normalizer::Normalizer;
 use crate::replay::{TransitionBatch, GOAL_SIZE};
 use mamic_sim::rng::Rng;
+use mamic_sim::spin_pool::SpinPool;
+use std::sync::Mutex;
 use tch::{Device, Kind, Tensor};
 
 pub const ACTION_SIZE: usize = 4;
@@ -35,6 +37,25 @@ pub struct Ddpg {
     pub critic_optimizer: Adam,
     pub obs_normalizer: Normalizer,
     pub goal_normalizer: Normalizer,
+    /// When set, an update's critic and actor gradients are computed at the same time
+    /// on this pool's two threads (see [`Ddpg::use_threads`]).
+    halves: Option<SpinPool>,
+}
+
+/// Shares `T` with the pool's other thread, which only reads it. tch's tensors are not
+/// `Sync` because some of its methods write through `&Tensor`; the update's two halves
+/// read the networks' parameters and the batch's inputs, and write only tensors they
+/// create themselves. libtorch tensors may be read from several threads at once (their
+/// reference counts are atomic).
+struct ReadOnly<T>(T);
+// SAFETY: see above; only the gradient halves in `Ddpg::gradients` use it.
+unsafe impl<T> Sync for ReadOnly<T> {}
+
+impl<T> ReadOnly<T> {
+    /// (A method, so that closures capture the whole wrapper, not its field.)
+    fn get(&self) -> &T {
+        &self.0
+    }
 }
 
 impl Ddpg {
@@ -71,7 +92,27 @@ impl Ddpg {
             critic_target,
             obs_normalizer: Normalizer::new(obs_size, norm.eps, norm.clip, norm.clip_obs),
             goal_normalizer: Normalizer::new(GOAL_SIZE, norm.eps, norm.clip, norm.clip_obs),
+            halves: None,
         }
+    }
+
+    /// Uses `threads` CPU threads for updates, and sets libtorch's thread count (which
+    /// is process-wide). With 2 or more on the CPU, the critic's and the actor's
+    /// gradients are computed at the same time, each with half the threads for
+    /// libtorch's own parallelism: the layers here (256 x 256, batch 256) are too small
+    /// for one matrix product to keep two cores busy, two independent ones do (on 2
+    /// cores: 2.9 ms against 3.5 ms for both halves of an update). Same results for the
+    /// same thread count.
+    pub fn use_threads(&mut self, threads: usize) {
+        let threads = threads.max(1);
+        let split = threads >= 2 && self.device == Device::Cpu;
+        self.halves = if split { SpinPool::new(2) } else { None };
+        let per_half = if self.halves.is_some() {
+            threads / 2
+        } else {
+            threads
+        };
+        tch::set_num_threads(per_half as i32);
     }
 
     pub fn obs_size(&self) -> usize {
@@ -189,7 +230,8 @@ impl Ddpg {
     }
 
     /// The critic's and the actor's loss gradients on a batch (flat, like their
-    /// parameters), and the losses.
+    /// parameters), and the losses. The two are independent (both read the pre-update
+    /// networks); with [`Ddpg::use_threads`] they are computed at the same time.
     fn gradients(&self, batch: &TransitionBatch) -> (Tensor, Tensor, UpdateStats) {
         let rows = batch.len() as i64;
         let inputs = self.inputs(&batch.obs, &batch.goals, None);
@@ -201,11 +243,56 @@ impl Ddpg {
             .to_kind(Kind::Float)
             .view([rows, 1])
             .to_device(self.device);
+        let ((critic_grad, critic_loss, mean_q), (actor_grad, actor_loss)) = match &self.halves {
+            None => (
+                self.critic_gradient(&inputs, &next_inputs, &actions, &rewards),
+                self.actor_gradient(&inputs),
+            ),
+            Some(pool) => {
+                let critic_half = Mutex::new(None);
+                let actor_half = Mutex::new(None);
+                let shared = ReadOnly((self, &inputs, &next_inputs, &actions, &rewards));
+                pool.run(2, &|half| {
+                    let &(agent, inputs, next_inputs, actions, rewards) = shared.get();
+                    // Per-thread state: each half may run on the pool's other thread.
+                    let _ftz = crate::nets::FlushDenormals::new();
+                    tch::no_grad(|| {
+                        if half == 0 {
+                            let grad = agent.critic_gradient(inputs, next_inputs, actions, rewards);
+                            *critic_half.lock().unwrap() = Some(grad);
+                        } else {
+                            *actor_half.lock().unwrap() = Some(agent.actor_gradient(inputs));
+                        }
+                    })
+                });
+                let ran = "the pool ran both halves";
+                (
+                    critic_half.into_inner().unwrap().expect(ran),
+                    actor_half.into_inner().unwrap().expect(ran),
+                )
+            }
+        };
+        let stats = UpdateStats {
+            critic_loss: f64::try_from(&critic_loss).unwrap_or(f64::NAN),
+            actor_loss: f64::try_from(&actor_loss).unwrap_or(f64::NAN),
+            mean_q: f64::try_from(&mean_q).unwrap_or(f64::NAN),
+        };
+        (critic_grad, actor_grad, stats)
+    }
 
-        let targets = self.critic_targets(&next_inputs, &rewards);
+    /// The critic's loss gradient, its loss mean((y - Q)^2) and mean Q.
+    fn critic_gradient(
+        &self,
+        inputs: &Tensor,
+        next_inputs: &Tensor,
+        actions: &Tensor,
+        rewards: &Tensor,
+    ) -> (Tensor, Tensor, Tensor) {
+        let rows = inputs.size()[0];
+        let targets = self.critic_targets(next_inputs, rewards);
         let (q, critic_tape) = self
             .critic
-            .forward_taped(&Tensor::cat(&[&inputs, &(actions / MAX_U)], 1));
+            .forward_taped(&Tensor::cat(&[inputs, &(actions / MAX_U)], 1));
         let error = &q - &targets;
         let critic_loss = error.square().mean(Kind::Float);
         let mut critic_grad = self.critic.zero_grad();
@@ -215,10 +302,16 @@ impl Ddpg {
             Some(&mut critic_grad),
             false,
         );
+        (critic_grad, critic_loss, q.mean(Kind::Float))
+    }
 
-        let (pre_tanh, actor_tape) = self.actor.forward_taped(&inputs);
+    /// The actor's loss gradient and its loss -mean(Q(o, g, pi)) + action_l2 mean((pi /
+    /// max_u)^2), through the critic's input.
+    fn actor_gradient(&self, inputs: &Tensor) -> (Tensor, Tensor) {
+        let rows = inputs.size()[0];
+        let (pre_tanh, actor_tape) = self.actor.forward_taped(inputs);
         let u = pre_tanh.tanh(); // pi / max_u
-        let (q_pi, q_pi_tape) = self.critic.forward_taped(&Tensor::cat(&[&inputs, &u], 1));
+        let (q_pi, q_pi_tape) = self.critic.forward_taped(&Tensor::cat(&[inputs, &u], 1));
         let actor_loss =
             -q_pi.mean(Kind::Float) + u.square().mean(Kind::Float) * self.config.action_l2;
         let d_q_pi = Tensor::full([rows, 1], -1.0 / rows as f64, (Kind::Float, self.device));
@@ -236,13 +329,7 @@ impl Ddpg {
             Some(&mut actor_grad),
             false,
         );
-
-        let stats = UpdateStats {
-            critic_loss: f64::try_from(&critic_loss).unwrap_or(f64::NAN),
-            actor_loss: f64::try_from(&actor_loss).unwrap_or(f64::NAN),
-            mean_q: f64::try_from(&q.mean(Kind::Float)).unwrap_or(f64::NAN),
-        };
-        (critic_grad, actor_grad, stats)
+        (actor_grad, actor_loss)
     }
 
     /// Moves both target networks towards the main ones.
@@ -403,6 +490,23 @@ mod tests {
         actor_loss.backward();
         assert_close(&actor_grad, &actor_params.grad(), 1e-4, "actor gradient");
         assert!((stats.actor_loss - f64::try_from(&actor_loss).unwrap()).abs() < 1e-5);
+    }
+
+    /// The two halves on the pool's two threads compute exactly what they compute one
+    /// after the other (the layers here are too small for libtorch to split them, so
+    /// the thread count of other tests running beside this one cannot matter).
+    #[test]
+    fn gradient_halves_on_two_threads_equal_them_one_after_the_other() {
+        let config = small_config();
+        let (mut agent, batch) = agent_and_batch(&config);
+        let (critic, actor, stats) = agent.gradients(&batch);
+        agent.halves = SpinPool::new(2);
+        for _ in 0..3 {
+            let (critic_2, actor_2, stats_2) = agent.gradients(&batch);
+            assert!(critic_2.equal(&critic), "critic gradient differs");
+            assert!(actor_2.equal(&actor), "actor gradient differs");
+            assert_eq!(stats_2, stats);
+        }
     }
 
     #[test]

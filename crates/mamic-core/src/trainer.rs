@@ -106,18 +106,18 @@ impl<E: GoalEnv> Trainer<E> {
     /// A fresh run on the given environments (one per rollout worker).
     pub fn new(config: TrainConfig, envs: VecEnv<E>) -> Result<Self> {
         config.validate("config")?;
-        tch::set_num_threads(config.run.torch_threads.max(1) as i32);
         let device = torch_device(&config.run.device)?;
         let workers = RolloutWorkers::new(envs);
         let obs_size = workers.observation_size();
         let mut net_rng = Rng::new(derive_seed(config.run.seed, STREAM_NETWORKS));
-        let agent = Ddpg::new(
+        let mut agent = Ddpg::new(
             &config.ddpg,
             &config.normalizer,
             obs_size,
             &mut net_rng,
             device,
         );
+        agent.use_threads(config.run.torch_threads);
         let buffer = ReplayBuffer::new(config.replay.buffer_size, workers.horizon(), obs_size);
         let relabeler: Box<dyn GoalRelabeler> = Box::new(HerRelabeler {
             strategy: config.replay.strategy,

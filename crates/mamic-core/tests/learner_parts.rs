@@ -177,6 +177,15 @@ fn same_seed_same_metrics_and_resume_equals_uninterrupted() {
     };
     let straight = run(&config);
     assert_eq!(straight, run(&config), "same seed, same metrics");
+    // Two torch threads: the update's critic and actor halves at once, one libtorch
+    // thread each, i.e. the very arithmetic of one thread.
+    let mut two_threads = config.clone();
+    two_threads.run.torch_threads = 2;
+    assert_eq!(
+        straight,
+        run(&two_threads),
+        "2 torch threads, same metrics as 1"
+    );
     let mut other = config.clone();
     other.run.seed = 6;
     assert_ne!(straight, run(&other), "another seed, other metrics");
