@@ -57,8 +57,9 @@ pub fn experts(episodes: u64, first_seed: u64) -> Result<()> {
             .checked_add(episodes)
             .context("--first-seed + --episodes overflows u64")?;
     println!(
-        "| scene | expert success ({episodes} episodes, seeds {}..{}) |",
-        seeds.start, seeds.end
+        "| scene | expert success ({episodes} episodes, seeds {}-{}) |",
+        seeds.start,
+        seeds.end - 1
     );
     println!("|---|---|");
     for config in all_scene_configs() {

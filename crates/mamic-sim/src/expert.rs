@@ -100,8 +100,12 @@ const PUSH_REACH_RADIUS: f64 = 0.77;
 /// moves: within the friction cone (friction 1, 45 degrees) with a margin, friction
 /// drags the block along.
 const MAX_DRAG_ANGLE: f64 = 0.6;
-/// Feed-forward action along the drag direction (about 0.4 m/s).
-const DRAG_SPEED: f64 = 0.5;
+/// Feed-forward action along the drag direction. Above 1, so that the drag runs at the
+/// gripper's top speed (the per-axis clip of the action scales it back): far-edge
+/// blocks are dragged for most of an episode, and at half speed push_far episodes ran
+/// out of steps. Success on seeds 0..199: push_far 0.945 at 0.5, 0.975 at 1.0, 0.995
+/// at 1.5, 0.985 at 2.0; push 0.980 at 0.5, 1.000 from 1.0.
+const DRAG_SPEED: f64 = 1.5;
 
 /// How far behind the object's centre the grip point must stand, pushing along `dir`,
 /// for the fingertips to clear the block (both are boxes, so it depends on the angle
