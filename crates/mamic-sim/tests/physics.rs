@@ -110,7 +110,7 @@ fn grasped_block_is_lifted_and_held() {
     let mut e = env(SceneKind::PickAndPlace);
     let obs = e.reset(Some(3));
     let obj0 = obs.observation[3..6].to_vec();
-    let mut act = |e: &mut FetchEnv, target: [f64; 3], grip: f64, steps: usize| {
+    let act = |e: &mut FetchEnv, target: [f64; 3], grip: f64, steps: usize| {
         for _ in 0..steps {
             let p = e.world().grip_position();
             let a: Vec<f64> = (0..3)
@@ -147,7 +147,7 @@ fn push_travel(kind: SceneKind) -> f64 {
     let mut e = env(kind);
     let obs = e.reset(Some(2));
     let obj = obs.observation[3..6].to_vec();
-    let mut go = |e: &mut FetchEnv, target: [f64; 3], steps: usize| {
+    let go = |e: &mut FetchEnv, target: [f64; 3], steps: usize| {
         for _ in 0..steps {
             let p = e.world().grip_position();
             let a: Vec<f64> = (0..3)
