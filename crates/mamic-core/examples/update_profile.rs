@@ -1,5 +1,6 @@
 //! Where the time of one DDPG update goes (figures quoted in docs/benchmarks.md):
 //! `cargo run --release -p mamic-core --example update_profile [threads]`.
+//! (Profiled with `perf record`, the "one after the other" update shows libgomp's barriers.)
 use mamic_core::ddpg::Ddpg;
 use mamic_core::nets::Mlp;
 use mamic_core::replay::{GoalSource, TransitionBatch, TransitionIndex};
@@ -81,8 +82,13 @@ fn main() {
         sources: vec![GoalSource::Behaviour; rows],
     };
     agent.update_normalizers(&batch);
-    time("full update", 1000, || {
+    time("critic targets only", 200, || drop(agent.targets(&batch)));
+    time("full update, halves one after the other", 1000, || {
         agent.update(&batch);
     });
-    time("critic targets only", 200, || drop(agent.targets(&batch)));
+    // As training runs it: with 2+ threads, the critic and actor halves at once.
+    agent.use_threads(threads as usize);
+    time("full update, as training runs it", 1000, || {
+        agent.update(&batch);
+    });
 }

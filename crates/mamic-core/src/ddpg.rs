@@ -100,9 +100,9 @@ impl Ddpg {
     /// is process-wide). With 2 or more on the CPU, the critic's and the actor's
     /// gradients are computed at the same time, each with half the threads for
     /// libtorch's own parallelism: the layers here (256 x 256, batch 256) are too small
-    /// for one matrix product to keep two cores busy, two independent ones do (on 2
-    /// cores: 2.9 ms against 3.5 ms for both halves of an update). Same results for the
-    /// same thread count.
+    /// for one matrix product to keep two cores busy, two independent ones do (2 cores,
+    /// `examples/update_profile 2`: 3.5 ms against 4.1 ms per update). Two threads give
+    /// the results of one (each half runs on one libtorch thread).
     pub fn use_threads(&mut self, threads: usize) {
         let threads = threads.max(1);
         let split = threads >= 2 && self.device == Device::Cpu;

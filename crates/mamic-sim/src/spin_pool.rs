@@ -5,7 +5,8 @@
 //! Why not rayon (used here before): between two steps rayon's idle workers go to sleep,
 //! and on this project's virtual machines waking a sleeping thread (and its idle
 //! virtual CPU) costs tens of microseconds per step, and the woken core starts cold.
-//! Measured on push with 4 envs per thread: rayon 335 us per step of 8 envs, this pool
+//! Measured on push with 4 envs per thread (a throwaway probe; `bench sim` shows the same
+//! as 1.46x against 1.76x of one thread): rayon 335 us per step of 8 envs, this pool
 //! 264 us, one thread 469 us. So here idle workers spin for a short while
 //! ([`SPIN_BEFORE_PARKING`]) before they park, and the calling thread does a share of
 //! the work itself instead of sleeping until the workers are done.
