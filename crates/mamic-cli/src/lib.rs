@@ -341,7 +341,8 @@ pub fn random_steps_per_second(env: &mut FetchEnv, seconds: f64, seed: u64) -> R
     Ok(steps as f64 / start.elapsed().as_secs_f64())
 }
 
-/// Steps a vectorised env with random actions; returns total env steps/s.
+/// Steps a vectorised env with random actions, resetting truncated envs on the threads
+/// (as a rollout worker does); returns total env steps/s.
 pub fn vec_steps_per_second(envs: &mut VecEnv, seconds: f64, seed: u64) -> Result<f64> {
     let mut rng = Rng::new(seed);
     envs.reset(Some(seed));
@@ -352,12 +353,8 @@ pub fn vec_steps_per_second(envs: &mut VecEnv, seconds: f64, seed: u64) -> Resul
             let actions: Vec<[f64; 4]> = (0..envs.len())
                 .map(|_| std::array::from_fn(|_| rng.uniform(-1.0, 1.0)))
                 .collect();
-            let results = envs.step(&actions)?;
-            for (i, r) in results.iter().enumerate() {
-                if r.truncated {
-                    envs.reset_one(i, None);
-                }
-            }
+            let truncated: Vec<bool> = envs.step(&actions)?.iter().map(|r| r.truncated).collect();
+            envs.reset_where(&truncated);
             steps += envs.len() as u64;
         }
     }

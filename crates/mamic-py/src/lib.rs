@@ -269,23 +269,20 @@ impl PyVecEnv {
                 mask.len()
             )));
         }
-        let obs: Vec<GoalObs> = (0..mask.len())
-            .map(|i| {
-                if mask[i] {
-                    self.envs.reset_one(i, None)
-                } else {
-                    self.envs.envs()[i].observe()
-                }
-            })
+        let envs = &mut self.envs;
+        let reset = py.detach(|| envs.reset_where(&mask));
+        let obs: Vec<GoalObs> = reset
+            .into_iter()
+            .zip(self.envs.envs())
+            .map(|(obs, env)| obs.unwrap_or_else(|| env.observe()))
             .collect();
         PyTuple::new(py, self.stacked(py, &obs)?)
     }
 
     /// Reseeds env i with derive_seed(seed, i) and resets it.
     fn reset_seeded<'py>(&mut self, py: Python<'py>, seed: u64) -> PyResult<Bound<'py, PyTuple>> {
-        let obs: Vec<GoalObs> = (0..self.envs.len())
-            .map(|i| self.envs.reset_one(i, Some(derive_seed(seed, i as u64))))
-            .collect();
+        let envs = &mut self.envs;
+        let obs = py.detach(|| envs.reset(Some(seed)));
         PyTuple::new(py, self.stacked(py, &obs)?)
     }
 

@@ -266,6 +266,18 @@ fn vec_env_is_the_same_on_any_thread_count() {
         .collect();
     assert_eq!(each, by_one);
     assert_eq!(each[0], each[3]);
+    // Resetting the masked envs on the threads = resetting them one by one; the others
+    // are left untouched (their next reset is the same in both).
+    let mask = [true, false, false, true];
+    let masked = v.reset_where(&mask);
+    let by_one: Vec<_> = mask
+        .iter()
+        .enumerate()
+        .map(|(i, &m)| m.then(|| w.reset_one(i, None)))
+        .collect();
+    assert_eq!(masked, by_one);
+    assert!(masked[0].is_some() && masked[1].is_none());
+    assert_eq!(v.reset_each(&[None; 4]), w.reset_each(&[None; 4]));
     // Env i is seeded with derive_seed(seed, i).
     let mut single = FetchEnv::new(config.clone());
     assert_eq!(single.reset(Some(derive_seed(3, 2))), one[0][2]);
