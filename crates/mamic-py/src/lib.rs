@@ -9,7 +9,6 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 use mamic_sim::env::{compute_reward_batch, ACTION_SIZE};
 use mamic_sim::render::{render_rgb, RenderOptions};
-use mamic_sim::rng::derive_seed;
 use mamic_sim::scene::SceneParams;
 use mamic_sim::vec_env::VecEnv;
 use mamic_sim::{AirGoals, FetchEnv, GoalEnv, GoalObs, RewardInfo, SceneConfig, SceneKind};
