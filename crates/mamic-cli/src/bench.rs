@@ -113,9 +113,10 @@ pub fn learner(args: LearnerArgs) -> Result<()> {
     let obs_size = FetchEnv::observation_size_for(config.scene_config().kind);
     let u = mamic_core::bench::measure_updates(&config, obs_size, args.seconds);
     println!(
-        "updates (batch {}, {:?} matmuls, {} torch thread(s), {}): {:.1} updates/s = {:.1} GFLOP/s of matmul work ({:.0} MFLOP per update)",
+        "updates (batch {}, {:?} matmuls by {}, {} torch thread(s), {}): {:.1} updates/s = {:.1} GFLOP/s of matmul work ({:.0} MFLOP per update)",
         u.batch,
         u.precision,
+        u.update_library,
         u.threads,
         args.scene,
         u.updates_per_second,
@@ -123,8 +124,9 @@ pub fn learner(args: LearnerArgs) -> Result<()> {
         u.flops_per_update / 1e6
     );
     println!(
-        "plain matmul of the same shapes (the better of one stream on all threads and two on half each): {:.1} GFLOP/s  -> updates reach {:.0} % of it",
+        "plain matmul of the same shapes (the best of libtorch and the gemm crate, one stream on all threads or two on half each): {:.1} GFLOP/s by {}  -> updates reach {:.0} % of it",
         u.matmul_gflops,
+        u.limit_library,
         100.0 * u.update_gflops / u.matmul_gflops
     );
     config.schedule.updates_per_cycle = 40 * args.workers;

@@ -79,6 +79,10 @@ pub fn update_gemms(actor: &[(i64, i64)], critic: &[(i64, i64)], batch: i64) -> 
 #[derive(Clone, Debug)]
 pub struct UpdateFigures {
     pub precision: Kind,
+    /// The library of the update's products: "libtorch" or "gemm crate".
+    pub update_library: &'static str,
+    /// The library of the better plain-matmul rate.
+    pub limit_library: &'static str,
     pub batch: usize,
     pub threads: i32,
     pub updates_per_second: f64,
@@ -137,16 +141,37 @@ pub fn measure_updates(config: &TrainConfig, obs_size: usize, seconds: f64) -> U
         config.ddpg.batch_size as i64,
     );
     let flops_per_update: f64 = gemms.iter().map(Gemm::flops).sum();
+    let kind = matmul_kind(config);
+    // The limit is the better library's: the gemm crate only computes float32.
+    let mut limit = (
+        matmul_limit(&gemms, seconds, kind, threads, false),
+        LIBTORCH,
+    );
+    if kind == Kind::Float && crate::cpu_gemm::gemm_crate_runs_here() {
+        let by_crate = matmul_limit(&gemms, seconds, kind, threads, true);
+        if by_crate > limit.0 {
+            limit = (by_crate, GEMM_CRATE);
+        }
+    }
     UpdateFigures {
-        precision: matmul_kind(config),
+        precision: kind,
+        update_library: if agent.uses_gemm_crate() && kind == Kind::Float {
+            GEMM_CRATE
+        } else {
+            LIBTORCH
+        },
+        limit_library: limit.1,
         batch: config.ddpg.batch_size,
         threads: threads as i32,
         updates_per_second,
         update_gflops: updates_per_second * flops_per_update / 1e9,
-        matmul_gflops: matmul_limit(&gemms, seconds, matmul_kind(config), threads) / 1e9,
+        matmul_gflops: limit.0 / 1e9,
         flops_per_update,
     }
 }
+
+const LIBTORCH: &str = "libtorch";
+const GEMM_CRATE: &str = "gemm crate";
 
 /// The element kind of the update's matrix multiplies.
 pub fn matmul_kind(config: &TrainConfig) -> Kind {
@@ -158,16 +183,24 @@ pub fn matmul_kind(config: &TrainConfig) -> Kind {
 
 /// The best FLOP/s `threads` threads get out of the given GEMMs: back to back on all
 /// threads, or (with 2 or more) as two streams at once on half the threads each, as the
-/// update runs its critic and actor halves. Leaves libtorch's thread count as it found it.
-pub fn matmul_limit(gemms: &[Gemm], seconds: f64, kind: Kind, threads: usize) -> f64 {
+/// update runs its critic and actor halves; by libtorch, or (float32) by the gemm crate,
+/// one thread per product. Leaves libtorch's thread count as it found it.
+pub fn matmul_limit(
+    gemms: &[Gemm],
+    seconds: f64,
+    kind: Kind,
+    threads: usize,
+    by_gemm_crate: bool,
+) -> f64 {
     let previous = tch::get_num_threads();
     tch::set_num_threads(threads as i32);
-    let mut best = matmul_rate(gemms, seconds, kind);
+    let rate = || matmul_rate(gemms, seconds, kind, by_gemm_crate);
+    let mut best = rate();
     if threads >= 2 {
         tch::set_num_threads((threads / 2) as i32);
         let two_streams: f64 = std::thread::scope(|s| {
-            let other = s.spawn(|| matmul_rate(gemms, seconds, kind));
-            matmul_rate(gemms, seconds, kind) + other.join().expect("matmul stream")
+            let other = s.spawn(rate);
+            rate() + other.join().expect("matmul stream")
         });
         best = best.max(two_streams);
     }
@@ -175,9 +208,9 @@ pub fn matmul_limit(gemms: &[Gemm], seconds: f64, kind: Kind, threads: usize) ->
     best
 }
 
-/// FLOP/s of running the given GEMMs back to back with plain `matmul` on prepared
-/// inputs of the given kind.
-pub fn matmul_rate(gemms: &[Gemm], seconds: f64, kind: Kind) -> f64 {
+/// FLOP/s of running the given GEMMs back to back with plain `matmul` (or the gemm
+/// crate's product) on prepared inputs of the given kind.
+pub fn matmul_rate(gemms: &[Gemm], seconds: f64, kind: Kind, by_gemm_crate: bool) -> f64 {
     let operands: Vec<(Tensor, Tensor)> = gemms
         .iter()
         .map(|g| {
@@ -188,16 +221,21 @@ pub fn matmul_rate(gemms: &[Gemm], seconds: f64, kind: Kind) -> f64 {
         })
         .collect();
     let flops_per_round: f64 = gemms.iter().map(Gemm::flops).sum();
-    tch::no_grad(|| {
+    let round = || {
         for (a, b) in &operands {
-            let _ = a.matmul(b);
+            let _ = if by_gemm_crate {
+                crate::cpu_gemm::matmul(a, b)
+            } else {
+                a.matmul(b)
+            };
         }
+    };
+    tch::no_grad(|| {
+        round();
         let start = Instant::now();
         let mut rounds = 0u64;
         while start.elapsed().as_secs_f64() < seconds {
-            for (a, b) in &operands {
-                let _ = a.matmul(b);
-            }
+            round();
             rounds += 1;
         }
         rounds as f64 * flops_per_round / start.elapsed().as_secs_f64()

@@ -54,6 +54,19 @@ pub struct DdpgConfig {
     /// and weights, float32 parameters, optimiser and losses), several times faster on
     /// CPUs with AMX or AVX512-BF16.
     pub matmul_precision: MatmulPrecision,
+    /// Which library computes the float32 matrix products on the CPU: `libtorch` (its
+    /// BLAS, MKL), `gemm` (the `gemm` crate, one thread per product), or `auto`: the
+    /// `gemm` crate on x86-64 CPUs without AVX-512 when each product gets one thread
+    /// (1 to 3 torch threads), where it is the faster one (`cpu_gemm`), else libtorch.
+    pub cpu_matmul: CpuMatmul,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CpuMatmul {
+    Auto,
+    Libtorch,
+    Gemm,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -166,6 +179,7 @@ impl Default for DdpgConfig {
             batch_size: 256,
             clip_return: true,
             matmul_precision: MatmulPrecision::F32,
+            cpu_matmul: CpuMatmul::Auto,
         }
     }
 }

@@ -80,7 +80,7 @@ impl Ddpg {
         let mut critic_target = mlp(rng, input + ACTION_SIZE, 1);
         actor_target.copy_from(&actor);
         critic_target.copy_from(&critic);
-        Ddpg {
+        let mut agent = Ddpg {
             actor_optimizer: Adam::new(actor.params(), config.actor_lr),
             critic_optimizer: Adam::new(critic.params(), config.critic_lr),
             config: config.clone(),
@@ -93,7 +93,32 @@ impl Ddpg {
             obs_normalizer: Normalizer::new(obs_size, norm.eps, norm.clip, norm.clip_obs),
             goal_normalizer: Normalizer::new(GOAL_SIZE, norm.eps, norm.clip, norm.clip_obs),
             halves: None,
+        };
+        agent.choose_cpu_matmul(tch::get_num_threads().max(1) as usize);
+        agent
+    }
+
+    /// Picks the library of the float32 products (`ddpg.cpu_matmul`, see `cpu_gemm`) for
+    /// products that get `threads_per_product` threads.
+    fn choose_cpu_matmul(&mut self, threads_per_product: usize) {
+        let on = crate::cpu_gemm::use_gemm_crate(
+            self.config.cpu_matmul,
+            self.device,
+            threads_per_product,
+        );
+        for net in [
+            &mut self.actor,
+            &mut self.critic,
+            &mut self.actor_target,
+            &mut self.critic_target,
+        ] {
+            net.use_gemm_crate(on);
         }
+    }
+
+    /// Whether the float32 products run on the `gemm` crate (else libtorch).
+    pub fn uses_gemm_crate(&self) -> bool {
+        self.actor.uses_gemm_crate()
     }
 
     /// Uses `threads` CPU threads for updates, and sets libtorch's thread count (which
@@ -113,6 +138,7 @@ impl Ddpg {
             threads
         };
         tch::set_num_threads(per_half as i32);
+        self.choose_cpu_matmul(per_half);
     }
 
     pub fn obs_size(&self) -> usize {
@@ -362,7 +388,7 @@ pub fn explore(action: &mut [f32], noise_eps: f64, random_eps: f64, rng: &mut Rn
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::TrainConfig;
+    use crate::config::{CpuMatmul, TrainConfig};
     use crate::replay::{GoalSource, TransitionIndex};
 
     /// The network's function with autograd flowing into `params` (a reference
@@ -447,10 +473,27 @@ mod tests {
         config
     }
 
+    /// The libraries the float32 products can run on here.
+    fn cpu_matmuls() -> Vec<CpuMatmul> {
+        let mut libraries = vec![CpuMatmul::Libtorch];
+        if crate::cpu_gemm::gemm_crate_runs_here() {
+            libraries.push(CpuMatmul::Gemm);
+        }
+        libraries
+    }
+
     #[test]
     fn hand_written_gradients_equal_autograd() {
-        let config = small_config();
+        for library in cpu_matmuls() {
+            gradients_equal_autograd(library);
+        }
+    }
+
+    fn gradients_equal_autograd(library: CpuMatmul) {
+        let mut config = small_config();
+        config.ddpg.cpu_matmul = library;
         let (agent, batch) = agent_and_batch(&config);
+        assert_eq!(agent.uses_gemm_crate(), library == CpuMatmul::Gemm);
         let rows = batch.len();
         let (critic_grad, actor_grad, stats) = agent.gradients(&batch);
 
@@ -497,7 +540,14 @@ mod tests {
     /// the thread count of other tests running beside this one cannot matter).
     #[test]
     fn gradient_halves_on_two_threads_equal_them_one_after_the_other() {
-        let config = small_config();
+        for library in cpu_matmuls() {
+            halves_on_two_threads_equal_them_one_after_the_other(library);
+        }
+    }
+
+    fn halves_on_two_threads_equal_them_one_after_the_other(library: CpuMatmul) {
+        let mut config = small_config();
+        config.ddpg.cpu_matmul = library;
         let (mut agent, batch) = agent_and_batch(&config);
         let (critic, actor, stats) = agent.gradients(&batch);
         agent.halves = SpinPool::new(2);

@@ -5,6 +5,7 @@ pub mod adam;
 pub mod bench;
 pub mod checkpoint;
 pub mod config;
+pub mod cpu_gemm;
 pub mod ddpg;
 pub mod error;
 pub mod goals;

@@ -10,6 +10,7 @@
 //! for the actor's step. Weights are Xavier-uniform (as the baselines'
 //! `tf.contrib.layers.xavier_initializer`), biases zero, drawn from our own generator so
 //! that a seed means the same network whatever libtorch's generator does.
+use crate::cpu_gemm;
 use mamic_sim::rng::Rng;
 use tch::{Device, Kind, Tensor};
 
@@ -24,6 +25,8 @@ pub struct Mlp {
     layers: Vec<(i64, i64)>,
     /// The kind the layers compute in (Float, or BFloat16 with float32 parameters).
     compute: Kind,
+    /// Float32 products by the `gemm` crate instead of libtorch (`cpu_gemm`).
+    gemm_crate: bool,
 }
 
 /// What a forward pass keeps for the backward pass: each layer's input and the weights
@@ -63,6 +66,7 @@ impl Mlp {
             offsets,
             layers,
             compute: Kind::Float,
+            gemm_crate: false,
         }
     }
 
@@ -71,6 +75,21 @@ impl Mlp {
     pub fn with_bf16_matmuls(mut self, bf16: bool) -> Self {
         self.compute = if bf16 { Kind::BFloat16 } else { Kind::Float };
         self
+    }
+
+    /// Computes the float32 products with the `gemm` crate (CPU only; see `cpu_gemm`).
+    /// bfloat16 products stay libtorch's.
+    pub fn use_gemm_crate(&mut self, on: bool) {
+        self.gemm_crate = on && self.params.device() == Device::Cpu;
+    }
+
+    /// Whether float32 products run on the `gemm` crate.
+    pub fn uses_gemm_crate(&self) -> bool {
+        self.gemm_crate
+    }
+
+    fn by_gemm_crate(&self) -> bool {
+        self.gemm_crate && self.compute == Kind::Float
     }
 
     /// The flat parameter vector.
@@ -113,7 +132,11 @@ impl Mlp {
         let last = self.views.len() - 1;
         for (i, (w, b)) in self.views.iter().enumerate() {
             let w = self.in_compute_kind(w);
-            let mut next = self.in_compute_kind(b).addmm(&h, &w.tr());
+            let mut next = if self.by_gemm_crate() {
+                cpu_gemm::linear(&h, &w, b)
+            } else {
+                self.in_compute_kind(b).addmm(&h, &w.tr())
+            };
             if i < last {
                 let _ = next.relu_();
             }
@@ -144,7 +167,10 @@ impl Mlp {
                     flat.narrow(0, w_at, n_in * n_out).view([n_out, n_in]),
                     flat.narrow(0, b_at, n_out),
                 );
-                if self.compute == Kind::Float {
+                if self.by_gemm_crate() {
+                    cpu_gemm::matmul_into(&mut w_grad, &g.tr(), input, false);
+                    let _ = g.sum_intlist_out(&b_grad, &[0i64][..], false, Kind::Float);
+                } else if self.compute == Kind::Float {
                     // Straight into the flat gradient: no temporary, no copy.
                     let _ = g.tr().mm_out(&w_grad, input);
                     let _ = g.sum_intlist_out(&b_grad, &[0i64][..], false, Kind::Float);
@@ -156,7 +182,11 @@ impl Mlp {
             if layer == 0 && !input_grad {
                 return None;
             }
-            let through = g.mm(&tape.weights[layer]);
+            let through = if self.by_gemm_crate() {
+                cpu_gemm::matmul(&g, &tape.weights[layer])
+            } else {
+                g.mm(&tape.weights[layer])
+            };
             // The layer's input is the previous layer's ReLU output: no gradient where it is 0.
             g = if layer > 0 {
                 input.threshold_backward(&through, 0.0)
