@@ -102,9 +102,10 @@ pub fn matmul_into(out: &mut Tensor, a: &Tensor, b: &Tensor, accumulate: bool) {
         );
     }
     // SAFETY: the pointers and strides describe the three tensors' elements, all in
-    // bounds (libtorch's sizes and strides); the caller guarantees `out` overlaps neither
-    // factor, and no other thread writes these tensors meanwhile (`out` is borrowed
-    // mutably). gemm computes dst = alpha dst + beta (lhs rhs), reading dst only if asked.
+    // bounds (libtorch's sizes and strides); `out` overlaps neither factor (checked
+    // above). The caller must not let another thread touch these tensors' memory
+    // meanwhile (shallow clones share it; none of the learner's do). gemm computes
+    // dst = alpha dst + beta (lhs rhs), reading dst only if asked.
     unsafe {
         gemm::gemm(
             m,
