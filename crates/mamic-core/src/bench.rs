@@ -155,7 +155,7 @@ pub fn measure_updates(config: &TrainConfig, obs_size: usize, seconds: f64) -> U
     }
     UpdateFigures {
         precision: kind,
-        update_library: if agent.uses_gemm_crate() && kind == Kind::Float {
+        update_library: if agent.uses_gemm_crate() {
             GEMM_CRATE
         } else {
             LIBTORCH

@@ -77,18 +77,15 @@ impl Mlp {
         self
     }
 
-    /// Computes the float32 products with the `gemm` crate (CPU only; see `cpu_gemm`).
-    /// bfloat16 products stay libtorch's.
+    /// Computes the float32 products with the `gemm` crate (CPU tensors only; which
+    /// library to use is `cpu_gemm::use_gemm_crate`'s choice). bfloat16 products stay
+    /// libtorch's.
     pub fn use_gemm_crate(&mut self, on: bool) {
-        self.gemm_crate = on && self.params.device() == Device::Cpu;
+        self.gemm_crate = on;
     }
 
-    /// Whether float32 products run on the `gemm` crate.
+    /// Whether this network's products run on the `gemm` crate.
     pub fn uses_gemm_crate(&self) -> bool {
-        self.gemm_crate
-    }
-
-    fn by_gemm_crate(&self) -> bool {
         self.gemm_crate && self.compute == Kind::Float
     }
 
@@ -132,7 +129,7 @@ impl Mlp {
         let last = self.views.len() - 1;
         for (i, (w, b)) in self.views.iter().enumerate() {
             let w = self.in_compute_kind(w);
-            let mut next = if self.by_gemm_crate() {
+            let mut next = if self.uses_gemm_crate() {
                 cpu_gemm::linear(&h, &w, b)
             } else {
                 self.in_compute_kind(b).addmm(&h, &w.tr())
@@ -167,12 +164,13 @@ impl Mlp {
                     flat.narrow(0, w_at, n_in * n_out).view([n_out, n_in]),
                     flat.narrow(0, b_at, n_out),
                 );
-                if self.by_gemm_crate() {
-                    cpu_gemm::matmul_into(&mut w_grad, &g.tr(), input, false);
-                    let _ = g.sum_intlist_out(&b_grad, &[0i64][..], false, Kind::Float);
-                } else if self.compute == Kind::Float {
+                if self.compute == Kind::Float {
                     // Straight into the flat gradient: no temporary, no copy.
-                    let _ = g.tr().mm_out(&w_grad, input);
+                    if self.uses_gemm_crate() {
+                        cpu_gemm::matmul_into(&mut w_grad, &g.tr(), input, false);
+                    } else {
+                        let _ = g.tr().mm_out(&w_grad, input);
+                    }
                     let _ = g.sum_intlist_out(&b_grad, &[0i64][..], false, Kind::Float);
                 } else {
                     let _ = w_grad.copy_(&g.tr().mm(input));
@@ -182,7 +180,7 @@ impl Mlp {
             if layer == 0 && !input_grad {
                 return None;
             }
-            let through = if self.by_gemm_crate() {
+            let through = if self.uses_gemm_crate() {
                 cpu_gemm::matmul(&g, &tape.weights[layer])
             } else {
                 g.mm(&tape.weights[layer])
