@@ -33,9 +33,28 @@ fn main() {
         .unwrap_or(1);
     tch::set_num_threads(threads);
     let _ftz = mamic_core::nets::FlushDenormals::new();
+    // As the learner does (else freed 256 KB activations go back to the kernel, and the
+    // timings below include page faults).
+    mamic_core::nets::keep_freed_memory_for_reuse();
     let mut rng = Rng::new(1);
-    let critic = Mlp::new(&[OBS + 7, 256, 256, 256, 1], &mut rng, Device::Cpu);
-    let actor = Mlp::new(&[OBS + 3, 256, 256, 256, 4], &mut rng, Device::Cpu);
+    let mut critic = Mlp::new(&[OBS + 7, 256, 256, 256, 1], &mut rng, Device::Cpu);
+    let mut actor = Mlp::new(&[OBS + 3, 256, 256, 256, 4], &mut rng, Device::Cpu);
+    // The product library the learner's `ddpg.cpu_matmul = auto` picks for this thread count.
+    let gemm_crate = mamic_core::cpu_gemm::use_gemm_crate(
+        mamic_core::config::CpuMatmul::Auto,
+        Device::Cpu,
+        threads as usize,
+    );
+    critic.use_gemm_crate(gemm_crate);
+    actor.use_gemm_crate(gemm_crate);
+    println!(
+        "network passes below on {}",
+        if gemm_crate {
+            "the gemm crate"
+        } else {
+            "libtorch"
+        }
+    );
     let x = Tensor::randn([BATCH, OBS as i64 + 3], (Kind::Float, Device::Cpu));
     let xa = Tensor::randn([BATCH, OBS as i64 + 7], (Kind::Float, Device::Cpu));
     let d_q = Tensor::randn([BATCH, 1], (Kind::Float, Device::Cpu));

@@ -139,13 +139,37 @@ pub fn matmul(a: &Tensor, b: &Tensor) -> Tensor {
     out
 }
 
-/// bias + x w^T (a linear layer's forward, as `bias.addmm(x, w.tr())`).
-pub fn linear(x: &Tensor, w: &Tensor, bias: &Tensor) -> Tensor {
-    let rows = x.size()[0];
-    // `repeat` always copies (an expanded view's `contiguous` does not when rows = 1,
-    // and the product would then be added into the bias parameters themselves).
-    let mut out = bias.unsqueeze(0).repeat([rows, 1]);
-    matmul_into(&mut out, x, &w.tr(), true);
+/// bias + x w^T (a linear layer's forward, as `bias.addmm(x, w.tr())`), then ReLU if
+/// `relu`. The bias and the ReLU are one pass over the product (in place), not libtorch's
+/// bias copy that the product then reads and its separate ReLU pass: at batch 256 those
+/// cost as much as a tenth of a 256 x 256 layer's product.
+pub fn linear(x: &Tensor, w: &Tensor, bias: &Tensor, relu: bool) -> Tensor {
+    let (rows, outputs) = (x.size()[0], w.size()[0]);
+    assert!(
+        bias.kind() == Kind::Float
+            && bias.device() == Device::Cpu
+            && bias.size() == [outputs]
+            && bias.is_contiguous(),
+        "bias: a contiguous float32 CPU vector of {outputs} expected"
+    );
+    let mut out = Tensor::empty([rows, outputs], (Kind::Float, Device::Cpu));
+    matmul_into(&mut out, x, &w.tr(), false);
+    // SAFETY: `out` is the contiguous [rows, outputs] tensor made above, which nothing
+    // else references; `bias` is a contiguous float32 vector of `outputs` (checked), only
+    // read, and distinct from `out`.
+    let (out_values, bias_values) = unsafe {
+        (
+            std::slice::from_raw_parts_mut(out.data_ptr() as *mut f32, (rows * outputs) as usize),
+            std::slice::from_raw_parts(bias.data_ptr() as *const f32, outputs as usize),
+        )
+    };
+    for row in out_values.chunks_exact_mut(outputs as usize) {
+        for (value, &b) in row.iter_mut().zip(bias_values) {
+            let v = *value + b;
+            // As libtorch's ReLU: negatives to zero, NaN kept (so a diverging loss shows).
+            *value = if relu && v < 0.0 { 0.0 } else { v };
+        }
+    }
     out
 }
 
@@ -165,7 +189,14 @@ mod tests {
         let bias = Tensor::randn([11], (Kind::Float, Device::Cpu));
         let g = Tensor::randn([37, 11], (Kind::Float, Device::Cpu));
         // Forward, input gradient, weight gradient.
-        assert!(close(&linear(&x, &w, &bias), &bias.addmm(&x, &w.tr())));
+        assert!(close(
+            &linear(&x, &w, &bias, false),
+            &bias.addmm(&x, &w.tr())
+        ));
+        assert!(close(
+            &linear(&x, &w, &bias, true),
+            &bias.addmm(&x, &w.tr()).relu()
+        ));
         assert!(close(&matmul(&g, &w), &g.mm(&w)));
         assert!(close(&matmul(&g.tr(), &x), &g.tr().mm(&x)));
         // Into a view of a bigger flat buffer, as a weight gradient is written.
@@ -205,7 +236,7 @@ mod tests {
             let g = Tensor::randn([rows, n_out], (Kind::Float, Device::Cpu));
             let shape = format!("rows {rows}, {n_in} -> {n_out}");
             assert!(
-                close(&linear(&x, &w, &bias), &bias.addmm(&x, &w.tr())),
+                close(&linear(&x, &w, &bias, false), &bias.addmm(&x, &w.tr())),
                 "forward, {shape}"
             );
             assert!(close(&matmul(&g, &w), &g.mm(&w)), "input gradient, {shape}");

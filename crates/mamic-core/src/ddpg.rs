@@ -51,6 +51,20 @@ struct ReadOnly<T>(T);
 // SAFETY: see above; only the gradient halves in `Ddpg::gradients` use it.
 unsafe impl<T> Sync for ReadOnly<T> {}
 
+/// One optimiser step to take: an Adam, the parameters it moves (a shallow clone) and
+/// their gradient. Owning its tensors makes it `Send`, so that a pool thread can take it.
+struct OptimizerStep<'a> {
+    optimizer: &'a mut Adam,
+    params: Tensor,
+    grad: Tensor,
+}
+
+impl OptimizerStep<'_> {
+    fn run(mut self) {
+        self.optimizer.step(&mut self.params, &self.grad);
+    }
+}
+
 impl<T> ReadOnly<T> {
     /// (A method, so that closures capture the whole wrapper, not its field.)
     fn get(&self) -> &T {
@@ -247,10 +261,32 @@ impl Ddpg {
         let _ftz = crate::nets::FlushDenormals::new();
         tch::no_grad(|| {
             let (critic_grad, actor_grad, stats) = self.gradients(batch);
-            let mut critic_params = self.critic.params().shallow_clone();
-            self.critic_optimizer.step(&mut critic_params, &critic_grad);
-            let mut actor_params = self.actor.params().shallow_clone();
-            self.actor_optimizer.step(&mut actor_params, &actor_grad);
+            let critic_step = OptimizerStep {
+                optimizer: &mut self.critic_optimizer,
+                params: self.critic.params().shallow_clone(),
+                grad: critic_grad,
+            };
+            let actor_step = OptimizerStep {
+                optimizer: &mut self.actor_optimizer,
+                params: self.actor.params().shallow_clone(),
+                grad: actor_grad,
+            };
+            match &self.halves {
+                None => {
+                    critic_step.run();
+                    actor_step.run();
+                }
+                // The two steps touch disjoint memory: one on each thread (an Adam step
+                // is a pass over 2 MB, 0.1-0.2 ms, too long to leave the other core idle).
+                Some(pool) => {
+                    let steps = [Mutex::new(Some(critic_step)), Mutex::new(Some(actor_step))];
+                    pool.run(2, &|i| {
+                        let step = steps[i].lock().unwrap().take();
+                        let _ftz = crate::nets::FlushDenormals::new();
+                        step.expect("each step runs once").run();
+                    });
+                }
+            }
             stats
         })
     }
@@ -556,6 +592,30 @@ mod tests {
             assert!(critic_2.equal(&critic), "critic gradient differs");
             assert!(actor_2.equal(&actor), "actor gradient differs");
             assert_eq!(stats_2, stats);
+        }
+    }
+
+    /// Whole updates, the optimiser steps included (on a thread each with two threads),
+    /// move the networks exactly as on one thread.
+    #[test]
+    fn updates_on_two_threads_equal_updates_on_one() {
+        for library in cpu_matmuls() {
+            let mut config = small_config();
+            config.ddpg.cpu_matmul = library;
+            let (mut one, batch) = agent_and_batch(&config);
+            let (mut two, _) = agent_and_batch(&config);
+            two.halves = SpinPool::new(2);
+            for _ in 0..3 {
+                assert_eq!(two.update(&batch), one.update(&batch));
+            }
+            assert!(
+                two.critic.params().equal(one.critic.params()),
+                "critic differs"
+            );
+            assert!(
+                two.actor.params().equal(one.actor.params()),
+                "actor differs"
+            );
         }
     }
 

@@ -129,14 +129,16 @@ impl Mlp {
         let last = self.views.len() - 1;
         for (i, (w, b)) in self.views.iter().enumerate() {
             let w = self.in_compute_kind(w);
-            let mut next = if self.uses_gemm_crate() {
-                cpu_gemm::linear(&h, &w, b)
+            let hidden = i < last;
+            let next = if self.uses_gemm_crate() {
+                cpu_gemm::linear(&h, &w, b, hidden)
             } else {
-                self.in_compute_kind(b).addmm(&h, &w.tr())
+                let mut next = self.in_compute_kind(b).addmm(&h, &w.tr());
+                if hidden {
+                    let _ = next.relu_();
+                }
+                next
             };
-            if i < last {
-                let _ = next.relu_();
-            }
             tape.inputs.push(h);
             tape.weights.push(w);
             h = next;
