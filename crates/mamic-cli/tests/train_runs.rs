@@ -213,6 +213,35 @@ fn bad_training_input_is_a_clear_error() {
         out_dir.to_str().unwrap(),
     ]));
     assert!(err.contains("ddpg.gamma"), "{err}");
+    let err = failure(&mamic(&[
+        "train",
+        "reach",
+        "--device",
+        "gpu",
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]));
+    assert!(
+        err.contains("run.device") && err.contains("\"gpu\""),
+        "{err}"
+    );
+    // A well-formed device that this machine lacks (no machine has a hundred GPUs).
+    let err = failure(&mamic(&[
+        "train",
+        "reach",
+        "--device",
+        "cuda:99",
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]));
+    assert!(
+        err.contains("run.device") && err.contains("CUDA device"),
+        "{err}"
+    );
+    assert!(
+        !out_dir.exists(),
+        "nothing is written for a device that cannot be used"
+    );
 
     let err = failure(&mamic(&[
         "eval",

@@ -371,9 +371,10 @@ impl TrainConfig {
                 "cycles and episodes per worker must be at least 1".into(),
             );
         }
+        let cuda_index = |d: &str| d.strip_prefix("cuda:").map(|i| i.parse::<usize>().is_ok());
         if !(self.run.device == "cpu"
             || self.run.device == "cuda"
-            || self.run.device.starts_with("cuda:"))
+            || cuda_index(&self.run.device) == Some(true))
         {
             return bad(
                 "run.device",

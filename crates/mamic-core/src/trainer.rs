@@ -84,22 +84,30 @@ pub enum CheckpointKind {
     Best,
 }
 
+/// The libtorch device of `run.device`: "cpu", "cuda" (= "cuda:0") or "cuda:N", the
+/// latter two only where libtorch sees that CUDA device.
 pub fn torch_device(name: &str) -> Result<tch::Device> {
-    match name {
-        "cpu" => Ok(tch::Device::Cpu),
-        "cuda" | "cuda:0" if tch::Cuda::is_available() => Ok(tch::Device::Cuda(0)),
-        n if n.starts_with("cuda:") && tch::Cuda::is_available() => n[5..]
-            .parse()
-            .map(tch::Device::Cuda)
-            .map_err(|_| CoreError::Config {
-                origin: "run.device".into(),
-                message: format!("{n:?} is not cuda:N"),
-            }),
-        n => Err(CoreError::Config {
+    let bad = |message: String| {
+        Err(CoreError::Config {
             origin: "run.device".into(),
-            message: format!("{n:?} asked for, but libtorch sees no CUDA device"),
-        }),
+            message,
+        })
+    };
+    let index = match name {
+        "cpu" => return Ok(tch::Device::Cpu),
+        "cuda" => 0,
+        other => match other.strip_prefix("cuda:").map(str::parse::<usize>) {
+            Some(Ok(index)) => index,
+            _ => return bad(format!("{other:?} is not `cpu`, `cuda` or `cuda:N`")),
+        },
+    };
+    let visible = tch::Cuda::device_count().max(0) as usize;
+    if index >= visible {
+        return bad(format!(
+            "{name:?} asked for, but libtorch sees {visible} CUDA device(s)"
+        ));
     }
+    Ok(tch::Device::Cuda(index))
 }
 
 impl<E: GoalEnv> Trainer<E> {
