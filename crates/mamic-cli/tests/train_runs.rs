@@ -213,31 +213,19 @@ fn bad_training_input_is_a_clear_error() {
         out_dir.to_str().unwrap(),
     ]));
     assert!(err.contains("ddpg.gamma"), "{err}");
-    let err = failure(&mamic(&[
-        "train",
-        "reach",
-        "--device",
-        "gpu",
-        "--out",
-        out_dir.to_str().unwrap(),
-    ]));
-    assert!(
-        err.contains("run.device") && err.contains("\"gpu\""),
-        "{err}"
-    );
-    // A well-formed device that this machine lacks (no machine has a hundred GPUs).
-    let err = failure(&mamic(&[
-        "train",
-        "reach",
-        "--device",
-        "cuda:99",
-        "--out",
-        out_dir.to_str().unwrap(),
-    ]));
-    assert!(
-        err.contains("run.device") && err.contains("CUDA device"),
-        "{err}"
-    );
+    // A malformed device, and a well-formed one that this machine lacks (no machine has
+    // a hundred GPUs).
+    for (device, says) in [("gpu", "\"gpu\""), ("cuda:99", "CUDA device")] {
+        let err = failure(&mamic(&[
+            "train",
+            "reach",
+            "--device",
+            device,
+            "--out",
+            out_dir.to_str().unwrap(),
+        ]));
+        assert!(err.contains("run.device") && err.contains(says), "{err}");
+    }
     assert!(
         !out_dir.exists(),
         "nothing is written for a device that cannot be used"
