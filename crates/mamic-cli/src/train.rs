@@ -215,6 +215,18 @@ pub fn eval(args: EvalArgs) -> Result<()> {
             bail!("--render {}: the file must end in .gif", p.display());
         }
     }
+    // Before the episodes run: an output that cannot be written fails at once.
+    for (flag, out) in [("--record", &args.record), ("--render", &args.render)] {
+        if let Some(out) = out {
+            let dir = match out.parent() {
+                Some(d) if !d.as_os_str().is_empty() => d,
+                _ => Path::new("."),
+            };
+            if !dir.is_dir() {
+                bail!("{flag} {}: no directory {}", out.display(), dir.display());
+            }
+        }
+    }
     let path = run::checkpoint_path(&args.target)?;
     let (config, ck) = Trainer::<FetchEnv>::config_of(&path)?;
     let one_env = mamic_sim::vec_env::VecEnv::new(&config.scene_config(), 1, 1);

@@ -38,6 +38,15 @@ fn unwritable_output_names_the_path() {
 }
 
 #[test]
+fn an_io_error_is_said_once() {
+    let out = mamic(&["render", "reach", "-o", "/nonexistent-dir/frame.png"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("/nonexistent-dir/frame.png"), "{err}");
+    assert_eq!(err.matches("os error").count(), 1, "{err}");
+}
+
+#[test]
 fn scenes_lists_every_scene() {
     let out = mamic(&["scenes"]);
     assert!(out.status.success());

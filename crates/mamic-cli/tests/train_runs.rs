@@ -239,6 +239,16 @@ fn bad_training_input_is_a_clear_error() {
         err.contains("nothing.mamic") && err.contains("no such file"),
         "{err}"
     );
+    let err = failure(&mamic(&[
+        "eval",
+        dir.join("nothing.mamic").to_str().unwrap(),
+        "--record",
+        "/nonexistent-dir/episode.mcap",
+    ]));
+    assert!(
+        err.contains("--record /nonexistent-dir/episode.mcap: no directory"),
+        "an unwritable output is found before the checkpoint is read: {err}"
+    );
     let corrupt = dir.join("corrupt.mamic");
     std::fs::write(&corrupt, b"MAMICKP1 and then garbage that is long enough").unwrap();
     let err = failure(&mamic(&["eval", corrupt.to_str().unwrap()]));
