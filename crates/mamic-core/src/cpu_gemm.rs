@@ -89,6 +89,9 @@ pub fn matmul_into(out: &mut Tensor, a: &Tensor, b: &Tensor, accumulate: bool) {
         k == k2 && m == m2 && n == n2,
         "product shapes: [{m}, {k}] x [{k2}, {n}] into [{m2}, {n2}]"
     );
+    if m == 0 || n == 0 {
+        return; // no element to write (and empty tensors' pointers may be null)
+    }
     assert!(
         (o_rs != 0 || m == 1) && (o_cs != 0 || n == 1),
         "the product must not be a broadcast view"
@@ -153,6 +156,9 @@ pub fn linear(x: &Tensor, w: &Tensor, bias: &Tensor, relu: bool) -> Tensor {
         "bias: a contiguous float32 CPU vector of {outputs} expected"
     );
     let mut out = Tensor::empty([rows, outputs], (Kind::Float, Device::Cpu));
+    if out.numel() == 0 {
+        return out; // (its data pointer may be null, which a slice must not be)
+    }
     matmul_into(&mut out, x, &w.tr(), false);
     // SAFETY: `out` is the contiguous [rows, outputs] tensor made above, which nothing
     // else references; `bias` is a contiguous float32 vector of `outputs` (checked), only
@@ -229,6 +235,7 @@ mod tests {
             (1, 28, 256),
             (8, 256, 256),
             (2048, 256, 256),
+            (0, 28, 256),
         ] {
             let x = Tensor::randn([rows, n_in], (Kind::Float, Device::Cpu));
             let w = Tensor::randn([n_out, n_in], (Kind::Float, Device::Cpu));
