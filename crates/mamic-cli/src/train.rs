@@ -218,10 +218,7 @@ pub fn eval(args: EvalArgs) -> Result<()> {
     // Before the episodes run: an output that cannot be written fails at once.
     for (flag, out) in [("--record", &args.record), ("--render", &args.render)] {
         if let Some(out) = out {
-            let dir = match out.parent() {
-                Some(d) if !d.as_os_str().is_empty() => d,
-                _ => Path::new("."),
-            };
+            let dir = mamic_sim::atomic::directory_of(out);
             if !dir.is_dir() {
                 bail!("{flag} {}: no directory {}", out.display(), dir.display());
             }

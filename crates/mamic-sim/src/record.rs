@@ -228,10 +228,7 @@ fn create_temp_file(dest: &Path) -> Result<(PathBuf, File), RecordError> {
             io::Error::new(io::ErrorKind::InvalidInput, "the path has no file name"),
         ));
     };
-    let dir = match dest.parent() {
-        Some(parent) if !parent.as_os_str().is_empty() => parent,
-        _ => Path::new("."),
-    };
+    let dir = crate::atomic::directory_of(dest);
     loop {
         let n = TEMP_COUNTER.fetch_add(1, Ordering::Relaxed);
         let temp = dir.join(format!(
