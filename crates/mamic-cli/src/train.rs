@@ -121,13 +121,13 @@ pub fn train(args: TrainArgs) -> Result<()> {
             if out.join(run::CONFIG_FILE).exists() {
                 bail!("{} already holds a run: continue it with --resume {0}, or choose another --out", out.display());
             }
-            // Before anything is written: a run directory of a run that cannot start
-            // would only be in the way of the corrected command.
-            mamic_core::trainer::torch_device(&config.run.device)?;
-            let dir = RunDir::create(&out)?;
-            dir.write_config(&config)?;
+            // The trainer before anything is written: a run directory of a run that
+            // cannot start (no such device, say) would only be in the way of the
+            // corrected command.
             let envs = run::scene_envs(&config);
             let trainer = Trainer::new(config, envs)?;
+            let dir = RunDir::create(&out)?;
+            dir.write_config(trainer.config())?;
             (trainer, dir)
         }
     };

@@ -236,6 +236,16 @@ impl Default for RunSection {
     }
 }
 
+/// What a `run.device` names: `Some(None)` the CPU ("cpu"), `Some(Some(n))` CUDA device n
+/// ("cuda" = "cuda:0", "cuda:N"); None if it is none of these.
+pub fn parse_device(name: &str) -> Option<Option<usize>> {
+    match name {
+        "cpu" => Some(None),
+        "cuda" => Some(Some(0)),
+        other => other.strip_prefix("cuda:")?.parse().ok().map(Some),
+    }
+}
+
 impl TrainConfig {
     /// Defaults for one scene.
     pub fn for_scene(name: &str) -> Self {
@@ -371,11 +381,7 @@ impl TrainConfig {
                 "cycles and episodes per worker must be at least 1".into(),
             );
         }
-        let cuda_index = |d: &str| d.strip_prefix("cuda:").map(|i| i.parse::<usize>().is_ok());
-        if !(self.run.device == "cpu"
-            || self.run.device == "cuda"
-            || cuda_index(&self.run.device) == Some(true))
-        {
+        if parse_device(&self.run.device).is_none() {
             return bad(
                 "run.device",
                 format!("{:?} is not `cpu`, `cuda` or `cuda:N`", self.run.device),

@@ -93,13 +93,10 @@ pub fn torch_device(name: &str) -> Result<tch::Device> {
             message,
         })
     };
-    let index = match name {
-        "cpu" => return Ok(tch::Device::Cpu),
-        "cuda" => 0,
-        other => match other.strip_prefix("cuda:").map(str::parse::<usize>) {
-            Some(Ok(index)) => index,
-            _ => return bad(format!("{other:?} is not `cpu`, `cuda` or `cuda:N`")),
-        },
+    let index = match crate::config::parse_device(name) {
+        Some(None) => return Ok(tch::Device::Cpu),
+        Some(Some(index)) => index,
+        None => return bad(format!("{name:?} is not `cpu`, `cuda` or `cuda:N`")),
     };
     let visible = tch::Cuda::device_count().max(0) as usize;
     if index >= visible {
