@@ -1,5 +1,5 @@
 //! End-to-end: the real `mamic` command line, driven in-process, writing real files.
-use mamic_sim::demo_io::read_demos;
+use mamic_io::demo_io::read_demos;
 use mamic_sim::expert::{expert_for, run_episode};
 use mamic_sim::{FetchEnv, SceneConfig, SceneKind};
 use std::path::PathBuf;

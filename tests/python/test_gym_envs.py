@@ -20,6 +20,13 @@ def test_check_env_passes(env_id):
     assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8 and frame.std() > 0
 
 
+def test_the_ids_are_the_readme_s_one_per_rust_scene():
+    readme_ids = {"Reach", "Push", "Slide", "PickAndPlace", "PickAndPlaceUniform", "PushHard", "SlideHard", "PushFar", "SlideFar", "Receptor"}
+    assert set(mamic.ENV_IDS) == {f"mamic/{name}-v0" for name in readme_ids}
+    assert {scene for scene, _ in mamic.ENV_IDS.values()} == set(mamic.scene_names())
+    assert mamic.ENV_IDS["mamic/PickAndPlaceUniform-v0"] == ("pick_and_place", "always")
+
+
 def test_every_scene_is_registered_and_truncates_at_50():
     for env_id in ALL_IDS:
         env = gym.make(env_id)

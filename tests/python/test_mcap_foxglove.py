@@ -3,7 +3,7 @@
 The recording comes from the environment variable MAMIC_RECORDING (a path to an .mcap file
 written by `mamic_sim::record::EpisodeRecorder`). When it is unset, the test produces one with
 
-    cargo run -q -p mamic-sim --example record_sample -- <tmp>/episode.mcap
+    cargo run -q -p mamic-io --example record_sample -- <tmp>/episode.mcap
 
 and skips only if cargo is not available either.
 
@@ -57,10 +57,10 @@ def recording(tmp_path_factory) -> Recording:
         pytest.skip(
             "MAMIC_RECORDING is unset and cargo is not on PATH to produce a recording; set "
             "MAMIC_RECORDING to an .mcap file, e.g. one written by "
-            "`cargo run -p mamic-sim --example record_sample -- target/mcap-check/episode.mcap`"
+            "`cargo run -p mamic-io --example record_sample -- target/mcap-check/episode.mcap`"
         )
     out = tmp_path_factory.mktemp("mcap") / "episode.mcap"
-    command = ["cargo", "run", "-q", "-p", "mamic-sim", "--example", "record_sample", "--", str(out)]
+    command = ["cargo", "run", "-q", "-p", "mamic-io", "--example", "record_sample", "--", str(out)]
     # The first run may compile the whole workspace (Rapier included): allow plenty of time.
     result = subprocess.run(command, cwd=REPO_ROOT, capture_output=True, text=True, timeout=1800)
     if result.returncode != 0:

@@ -2,12 +2,12 @@
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
+use mamic_io::render::{write_gif, write_png, RenderOptions};
 use mamic_sim::expert::{expert_for, run_episode};
-use mamic_sim::render::{write_gif, write_png, RenderOptions};
-use mamic_sim::rng::Rng;
 use mamic_sim::snapshot::SceneSnapshot;
 use mamic_sim::vec_env::VecEnv;
 use mamic_sim::{AirGoals, FetchEnv, GoalEnv, SceneConfig, SceneKind};
+use mamic_util::rng::Rng;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -179,7 +179,7 @@ pub fn run(cli: Cli) -> Result<()> {
                     threads,
                 },
         } => {
-            let threads = threads.unwrap_or_else(mamic_sim::vec_env::available_cores);
+            let threads = threads.unwrap_or_else(mamic_util::available_cores);
             bench::sim(&scene.config()?, seconds, repeats, threads)
         }
         Command::Bench {
@@ -225,7 +225,7 @@ fn demo(config: &SceneConfig, episodes: u64, seed: u64, out: &Path) -> Result<()
         bar.set_message(format!("success {:.3}", successes as f64 / (i + 1) as f64));
     }
     bar.finish();
-    mamic_sim::demo_io::write_demos(out, &demos)
+    mamic_io::demo_io::write_demos(out, &demos)
         .with_context(|| format!("writing demonstrations to {}", out.display()))?;
     println!(
         "{}: {} episodes, expert success rate {:.3} ({successes}/{episodes}), written to {}",
@@ -315,7 +315,7 @@ pub(crate) fn write_frames_mcap(
     frames: &[SceneSnapshot],
     meta: &[(&str, &str)],
 ) -> Result<()> {
-    let mut recorder = mamic_sim::record::EpisodeRecorder::create_with_metadata(out, meta)?;
+    let mut recorder = mamic_io::record::EpisodeRecorder::create_with_metadata(out, meta)?;
     for frame in frames {
         recorder.write_frame(frame)?;
     }

@@ -2,12 +2,15 @@
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
+use mamic_core::evaluate::evaluate;
 use mamic_core::run::{self, RunDir, RunEvent};
 use mamic_core::trainer::Trainer;
 use mamic_core::{Algo, TrainConfig};
-use mamic_sim::rng::derive_seed;
 use mamic_sim::snapshot::SceneSnapshot;
-use mamic_sim::{FetchEnv, GoalEnv};
+use mamic_sim::vec_env::VecEnv;
+use mamic_sim::FetchEnv;
+use mamic_util::rng::derive_seed;
+use mamic_util::rng::Rng;
 use std::path::{Path, PathBuf};
 
 #[derive(Args)]
@@ -21,13 +24,15 @@ pub struct TrainArgs {
     epochs: Option<usize>,
     #[arg(long)]
     seed: Option<u64>,
-    /// Rollout workers (default: one per core).
+    /// Rollout workers (default: the scene's preset, 8; never the core count).
     #[arg(long)]
     workers: Option<usize>,
     /// cpu, cuda or cuda:N.
     #[arg(long)]
     device: Option<String>,
-    /// A TOML file with any part of the config tree (see a run's config.toml).
+    /// A TOML file with any part of the config tree (see a run's config.toml); the fields
+    /// it leaves out keep the built-in defaults. Without it the scene's preset
+    /// (assets/presets/<scene>.toml) is used.
     #[arg(long)]
     config: Option<PathBuf>,
     /// Override one config field, e.g. --set ddpg.batch_size=512 (repeatable; applied last).
@@ -52,7 +57,7 @@ fn resolve_config(args: &TrainArgs) -> Result<TrainConfig> {
                 .with_context(|| format!("reading config {}", path.display()))?;
             TrainConfig::from_toml(&text, &path.display().to_string())?
         }
-        None => TrainConfig::default(),
+        None => mamic_core::presets::preset(scene)?,
     };
     config.scene.name = scene.clone();
     if let Some(algo) = &args.algo {
@@ -78,8 +83,6 @@ fn resolve_config(args: &TrainArgs) -> Result<TrainConfig> {
         config.set(assignment)?;
     }
     config.validate("command line")?;
-    // Resolve "one per core" now, so that the written config reproduces the run anywhere.
-    config.run.workers = config.worker_count();
     Ok(config)
 }
 
@@ -136,7 +139,7 @@ pub fn train(args: TrainArgs) -> Result<()> {
         "training {} on {} with {} workers, seed {}, {} epochs x {} cycles; run directory {}",
         trainer.algo_name(),
         config.scene_config().label(),
-        config.worker_count(),
+        config.run.workers,
         config.run.seed,
         config.schedule.epochs,
         config.schedule.cycles_per_epoch,
@@ -147,7 +150,10 @@ pub fn train(args: TrainArgs) -> Result<()> {
     let result = run::train(&mut trainer, &dir, &mut |event| match event {
         RunEvent::Cycle(c) => {
             let speed = if c.seconds_in_epoch > 0.0 {
-                (c.cycle * config.schedule.episodes_per_worker * config.worker_count() * 50) as f64
+                (c.cycle
+                    * config.schedule.episodes_per_worker
+                    * config.run.workers
+                    * mamic_sim::env::MAX_EPISODE_STEPS) as f64
                     / c.seconds_in_epoch
             } else {
                 0.0
@@ -200,6 +206,9 @@ pub struct EvalArgs {
     /// Render the first episode (.gif).
     #[arg(long)]
     render: Option<PathBuf>,
+    /// Print the result as one JSON object (for scripts; Python's `mamic.evaluate`).
+    #[arg(long)]
+    json: bool,
 }
 
 pub fn eval(args: EvalArgs) -> Result<()> {
@@ -218,7 +227,7 @@ pub fn eval(args: EvalArgs) -> Result<()> {
     // Before the episodes run: an output that cannot be written fails at once.
     for (flag, out) in [("--record", &args.record), ("--render", &args.render)] {
         if let Some(out) = out {
-            let dir = mamic_sim::atomic::directory_of(out);
+            let dir = mamic_util::atomic::directory_of(out);
             if !dir.is_dir() {
                 bail!("{flag} {}: no directory {}", out.display(), dir.display());
             }
@@ -226,49 +235,61 @@ pub fn eval(args: EvalArgs) -> Result<()> {
     }
     let path = run::checkpoint_path(&args.target)?;
     let (config, ck) = Trainer::<FetchEnv>::config_of(&path)?;
+    // One env: episode i is reset with derive_seed(seed, i) and acted on alone, whatever
+    // the machine, so the figure depends on the seed only.
     let one_env = mamic_sim::vec_env::VecEnv::new(&config.scene_config(), 1, 1);
-    let trainer = Trainer::from_checkpoint(&ck, &path, one_env)?;
-    let agent = trainer.agent();
-    let mut env = FetchEnv::new(config.scene_config());
-    let mut successes = 0u64;
-    let mut frames: Vec<SceneSnapshot> = Vec::new();
+    let mut trainer = Trainer::from_checkpoint(&ck, &path, one_env)?;
+    let seeds: Vec<u64> = (0..args.episodes)
+        .map(|i| derive_seed(args.seed, i))
+        .collect();
     let want_frames = args.record.is_some() || args.render.is_some();
-    for i in 0..args.episodes {
-        let mut obs = env.reset(Some(derive_seed(args.seed, i)));
-        if i == 0 && want_frames {
-            frames.push(env.snapshot());
+    let mut frames: Vec<SceneSnapshot> = Vec::new();
+    let first_episode_frames = mamic_sim::env::MAX_EPISODE_STEPS + 1;
+    let mut take_frames = |envs: &VecEnv<FetchEnv>| {
+        if frames.len() < first_episode_frames {
+            frames.push(envs.envs()[0].snapshot());
         }
-        loop {
-            let a = agent.act(&obs.observation, &obs.desired_goal);
-            let action: Vec<f64> = a.iter().map(|&x| x as f64).collect();
-            let step = env.step(&action)?;
-            if i == 0 && want_frames {
-                frames.push(env.snapshot());
-            }
-            if step.truncated {
-                successes += step.info.is_success as u64;
-                break;
-            }
-            obs = step.obs;
-        }
+    };
+    let epochs_done = trainer.progress().epochs_done;
+    let (agent, workers) = trainer.agent_and_workers_mut();
+    let result = evaluate(
+        agent,
+        workers,
+        &seeds,
+        false,
+        &mut Rng::new(args.seed),
+        want_frames.then_some(&mut take_frames as &mut dyn FnMut(&VecEnv<FetchEnv>)),
+    )?;
+    if args.json {
+        let summary = serde_json::json!({
+            "checkpoint": path.display().to_string(),
+            "scene": config.scene.name,
+            "label": config.scene_config().label(),
+            "epochs_done": epochs_done,
+            "episodes": result.episodes,
+            "successes": result.successes,
+            "success_rate": result.success_rate(),
+            "seed": args.seed,
+        });
+        println!("{summary}");
+    } else {
+        println!(
+            "{} ({}), epoch {epochs_done}: success rate {:.3} over {} deterministic episodes (seed {})",
+            path.display(),
+            config.scene_config().label(),
+            result.success_rate(),
+            result.episodes,
+            args.seed
+        );
     }
-    println!(
-        "{} ({}), epoch {}: success rate {:.3} over {} deterministic episodes (seed {})",
-        path.display(),
-        config.scene_config().label(),
-        trainer.progress().epochs_done,
-        successes as f64 / args.episodes as f64,
-        args.episodes,
-        args.seed
-    );
     if let Some(out) = &args.record {
         write_recording(out, &frames, &config)?;
     }
     if let Some(out) = &args.render {
-        mamic_sim::render::write_gif(
+        mamic_io::render::write_gif(
             out,
             &frames,
-            &mamic_sim::render::RenderOptions::default(),
+            &mamic_io::render::RenderOptions::default(),
             40,
         )?;
         println!("wrote {}", out.display());

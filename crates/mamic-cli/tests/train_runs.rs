@@ -81,8 +81,8 @@ fn train_writes_every_file_and_eval_reads_them() {
         "config.toml",
         "metrics.csv",
         "learning_curve.svg",
-        "checkpoint_latest.mamic",
-        "checkpoint_best.mamic",
+        "checkpoint_latest.safetensors",
+        "checkpoint_best.safetensors",
     ] {
         assert!(run.join(file).is_file(), "{file} missing");
     }
@@ -233,15 +233,15 @@ fn bad_training_input_is_a_clear_error() {
 
     let err = failure(&mamic(&[
         "eval",
-        dir.join("nothing.mamic").to_str().unwrap(),
+        dir.join("nothing.safetensors").to_str().unwrap(),
     ]));
     assert!(
-        err.contains("nothing.mamic") && err.contains("no such file"),
+        err.contains("nothing.safetensors") && err.contains("no such file"),
         "{err}"
     );
     let err = failure(&mamic(&[
         "eval",
-        dir.join("nothing.mamic").to_str().unwrap(),
+        dir.join("nothing.safetensors").to_str().unwrap(),
         "--record",
         "/nonexistent-dir/episode.mcap",
     ]));
@@ -249,18 +249,38 @@ fn bad_training_input_is_a_clear_error() {
         err.contains("--record /nonexistent-dir/episode.mcap: no directory"),
         "an unwritable output is found before the checkpoint is read: {err}"
     );
-    let corrupt = dir.join("corrupt.mamic");
-    std::fs::write(&corrupt, b"MAMICKP1 and then garbage that is long enough").unwrap();
+    let corrupt = dir.join("corrupt.safetensors");
+    std::fs::write(&corrupt, b"\x10\0\0\0\0\0\0\0garbage that is long enough").unwrap();
     let err = failure(&mamic(&["eval", corrupt.to_str().unwrap()]));
     assert!(
-        err.contains("corrupt.mamic") && err.contains("corrupt"),
+        err.contains("corrupt.safetensors") && err.contains("corrupt"),
         "{err}"
     );
+    // A run directory of an earlier mamic: its checkpoints are refused with what to do.
+    let old_run = dir.join("old-run");
+    std::fs::create_dir_all(&old_run).unwrap();
+    std::fs::write(
+        old_run.join("checkpoint_latest.mamic"),
+        b"MAMICKP1\x02\0\0\0\0\0\0\0{}",
+    )
+    .unwrap();
+    for args in [
+        vec!["eval", old_run.to_str().unwrap()],
+        vec!["train", "--resume", old_run.to_str().unwrap()],
+    ] {
+        let err = failure(&mamic(&args));
+        assert!(
+            err.contains("checkpoint_latest.mamic")
+                && err.contains("MAMICKP1")
+                && err.contains("git worktree"),
+            "{args:?}: {err}"
+        );
+    }
     let empty = dir.join("empty-run");
     std::fs::create_dir_all(&empty).unwrap();
     let err = failure(&mamic(&["train", "--resume", empty.to_str().unwrap()]));
     assert!(
-        err.contains("checkpoint_latest.mamic") && err.contains("nothing to resume"),
+        err.contains("checkpoint_latest.safetensors") && err.contains("nothing to resume"),
         "{err}"
     );
     std::fs::remove_dir_all(dir).ok();

@@ -1,11 +1,12 @@
 //! Where the time of one DDPG update goes (figures quoted in docs/benchmarks.md):
 //! `cargo run --release -p mamic-core --example update_profile [threads]`.
 //! (Profiled with `perf record`, the "one after the other" update shows libgomp's barriers.)
+use mamic_core::batch::TransitionBatch;
 use mamic_core::ddpg::Ddpg;
-use mamic_core::nets::Mlp;
-use mamic_core::replay::{GoalSource, TransitionBatch, TransitionIndex};
+use mamic_core::replay::{GoalSource, TransitionIndex};
 use mamic_core::TrainConfig;
-use mamic_sim::rng::Rng;
+use mamic_nn::mlp::Mlp;
+use mamic_util::rng::Rng;
 use std::time::Instant;
 use tch::{Device, Kind, Tensor};
 
@@ -32,15 +33,15 @@ fn main() {
         .map(|s| s.parse().expect("threads: a number"))
         .unwrap_or(1);
     tch::set_num_threads(threads);
-    let _ftz = mamic_core::nets::FlushDenormals::new();
+    let _ftz = mamic_nn::mlp::FlushDenormals::new();
     // As the learner does (else freed 256 KB activations go back to the kernel, and the
     // timings below include page faults).
-    mamic_core::nets::keep_freed_memory_for_reuse();
+    mamic_nn::mlp::keep_freed_memory_for_reuse();
     let mut rng = Rng::new(1);
     let mut critic = Mlp::new(&[OBS + 7, 256, 256, 256, 1], &mut rng, Device::Cpu);
     let mut actor = Mlp::new(&[OBS + 3, 256, 256, 256, 4], &mut rng, Device::Cpu);
     // The product library the learner's `ddpg.cpu_matmul = auto` picks for this thread count.
-    let gemm_crate = mamic_core::cpu_gemm::use_gemm_crate(
+    let gemm_crate = mamic_nn::cpu_gemm::use_gemm_crate(
         mamic_core::config::CpuMatmul::Auto,
         Device::Cpu,
         threads as usize,
@@ -70,7 +71,7 @@ fn main() {
             let (_, tape) = critic.forward_taped(&xa);
             critic.backward(&tape, &d_q, None, true);
         });
-        let mut adam = mamic_core::adam::Adam::new(critic.params(), 1e-3);
+        let mut adam = mamic_nn::adam::Adam::new(critic.params(), 1e-3);
         let mut params = critic.params().copy();
         let g = params.randn_like() * 0.01;
         time("adam step, critic", 300, || adam.step(&mut params, &g));

@@ -1,13 +1,15 @@
 //! Learner throughput: updates/s and the floating-point rate they reach, next to the rate
 //! of the very same matrix multiplies done alone (the limit for this machine and thread
 //! count), and end-to-end env steps/s of training at a given update ratio.
+use crate::batch::TransitionBatch;
 use crate::config::TrainConfig;
-use crate::ddpg::{Ddpg, ACTION_SIZE};
-use crate::replay::{GoalSource, TransitionBatch, TransitionIndex, GOAL_SIZE};
+use crate::ddpg::Ddpg;
+use crate::replay::{GoalSource, TransitionIndex, GOAL_SIZE};
 use crate::trainer::Trainer;
-use mamic_sim::rng::Rng;
+use mamic_sim::env::ACTION_SIZE;
 use mamic_sim::vec_env::VecEnv;
 use mamic_sim::GoalEnv;
+use mamic_util::rng::Rng;
 use std::time::Instant;
 use tch::{Device, Kind, Tensor};
 
@@ -147,7 +149,7 @@ pub fn measure_updates(config: &TrainConfig, obs_size: usize, seconds: f64) -> U
         matmul_limit(&gemms, seconds, kind, threads, false),
         LIBTORCH,
     );
-    if kind == Kind::Float && crate::cpu_gemm::gemm_crate_runs_here() {
+    if kind == Kind::Float && mamic_nn::cpu_gemm::gemm_crate_runs_here() {
         let by_crate = matmul_limit(&gemms, seconds, kind, threads, true);
         if by_crate > limit.0 {
             limit = (by_crate, GEMM_CRATE);
@@ -224,7 +226,7 @@ pub fn matmul_rate(gemms: &[Gemm], seconds: f64, kind: Kind, by_gemm_crate: bool
     let round = || {
         for (a, b) in &operands {
             let _ = if by_gemm_crate {
-                crate::cpu_gemm::matmul(a, b)
+                mamic_nn::cpu_gemm::matmul(a, b)
             } else {
                 a.matmul(b)
             };

@@ -61,13 +61,7 @@ pub struct DdpgConfig {
     pub cpu_matmul: CpuMatmul,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum CpuMatmul {
-    Auto,
-    Libtorch,
-    Gemm,
-}
+pub use mamic_nn::CpuMatmul;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -134,7 +128,8 @@ pub struct ScheduleConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct RunSection {
     pub seed: u64,
-    /// Rollout workers (environments stepped in parallel); 0 means one per core.
+    /// Rollout workers (environments stepped in parallel). Results depend on it, so it is
+    /// never taken from the machine: the presets set 8 (`assets/presets/recipe.toml`).
     pub workers: usize,
     /// Threads libtorch may use (1 is fastest while physics runs beside it).
     pub torch_threads: usize,
@@ -229,25 +224,38 @@ impl Default for RunSection {
     fn default() -> Self {
         RunSection {
             seed: 0,
-            workers: 0,
+            // The baselines' single-CPU setting (one worker of 2 episodes per cycle).
+            workers: 1,
             torch_threads: 1,
             device: "cpu".into(),
         }
     }
 }
 
-/// What a `run.device` names: `Some(None)` the CPU ("cpu"), `Some(Some(n))` CUDA device n
-/// ("cuda" = "cuda:0", "cuda:N"); None if it is none of these.
-pub fn parse_device(name: &str) -> Option<Option<usize>> {
+/// What a `run.device` names.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DeviceName {
+    Cpu,
+    /// A CUDA device by index ("cuda" is "cuda:0").
+    Cuda(usize),
+}
+
+/// Parses `cpu`, `cuda` or `cuda:N`; None if `name` is none of these.
+pub fn parse_device(name: &str) -> Option<DeviceName> {
     match name {
-        "cpu" => Some(None),
-        "cuda" => Some(Some(0)),
-        other => other.strip_prefix("cuda:")?.parse().ok().map(Some),
+        "cpu" => Some(DeviceName::Cpu),
+        "cuda" => Some(DeviceName::Cuda(0)),
+        other => other
+            .strip_prefix("cuda:")?
+            .parse()
+            .ok()
+            .map(DeviceName::Cuda),
     }
 }
 
 impl TrainConfig {
-    /// Defaults for one scene.
+    /// The built-in defaults (the baselines' hyper-parameters) for one scene; what
+    /// `mamic train` runs without --config is the scene's preset (`crate::presets`).
     pub fn for_scene(name: &str) -> Self {
         let mut c = TrainConfig::default();
         c.scene.name = name.to_string();
@@ -381,6 +389,16 @@ impl TrainConfig {
                 "cycles and episodes per worker must be at least 1".into(),
             );
         }
+        if self.run.workers == 0 {
+            return bad(
+                "run.workers",
+                "must be at least 1 (it is not taken from the core count: results depend on it)"
+                    .into(),
+            );
+        }
+        if self.run.torch_threads == 0 {
+            return bad("run.torch_threads", "must be at least 1".into());
+        }
         if parse_device(&self.run.device).is_none() {
             return bad(
                 "run.device",
@@ -396,15 +414,6 @@ impl TrainConfig {
             0.0
         } else {
             1.0 - 1.0 / (1.0 + self.replay.k)
-        }
-    }
-
-    /// Rollout workers, resolving 0 to the number of cores.
-    pub fn worker_count(&self) -> usize {
-        if self.run.workers == 0 {
-            mamic_sim::vec_env::available_cores()
-        } else {
-            self.run.workers
         }
     }
 

@@ -3,17 +3,20 @@
 //! networks, clipped to [-1/(1-gamma), 0]; actor loss -Q + action_l2 * mean(pi^2); both
 //! gradients from the same (pre-update) networks; targets move by Polyak once per cycle.
 //! Gradients are computed by hand (`nets::Mlp::backward`), not by autograd.
-use crate::adam::Adam;
+use crate::batch::TransitionBatch;
 use crate::config::{DdpgConfig, MatmulPrecision, NormalizerConfig};
-use crate::nets::Mlp;
 use crate::normalizer::Normalizer;
-use crate::replay::{TransitionBatch, GOAL_SIZE};
-use mamic_sim::rng::Rng;
-use mamic_sim::spin_pool::SpinPool;
+use crate::replay::GOAL_SIZE;
+use mamic_nn::adam::Adam;
+use mamic_nn::checkpoint::{Checkpoint, CheckpointError};
+use mamic_nn::mlp::Mlp;
+use mamic_sim::env::ACTION_SIZE;
+use mamic_util::rng::Rng;
+use mamic_util::spin_pool::SpinPool;
+use std::path::Path;
 use std::sync::Mutex;
 use tch::{Device, Kind, Tensor};
 
-pub const ACTION_SIZE: usize = 4;
 /// Actor output = MAX_U * tanh(.), as the baselines' max_u.
 pub const MAX_U: f64 = 1.0;
 
@@ -80,7 +83,7 @@ impl Ddpg {
         rng: &mut Rng,
         device: Device,
     ) -> Self {
-        crate::nets::keep_freed_memory_for_reuse();
+        mamic_nn::mlp::keep_freed_memory_for_reuse();
         let input = obs_size + GOAL_SIZE;
         let hidden = vec![config.hidden_units; config.hidden_layers];
         let sizes = |first: usize, last: usize| [vec![first], hidden.clone(), vec![last]].concat();
@@ -115,7 +118,7 @@ impl Ddpg {
     /// Picks the library of the float32 products (`ddpg.cpu_matmul`, see `cpu_gemm`) for
     /// products that get `threads_per_product` threads.
     fn choose_cpu_matmul(&mut self, threads_per_product: usize) {
-        let on = crate::cpu_gemm::use_gemm_crate(
+        let on = mamic_nn::cpu_gemm::use_gemm_crate(
             self.config.cpu_matmul,
             self.device,
             threads_per_product,
@@ -153,6 +156,66 @@ impl Ddpg {
         };
         tch::set_num_threads(per_half as i32);
         self.choose_cpu_matmul(per_half);
+    }
+
+    /// Saves the agent's part of a checkpoint under `prefix`: the actor, the critic and
+    /// the normalisers (`{prefix}.actor.0.weight`, `{prefix}.obs_normalizer.mean`, ...),
+    /// and with `training_state` also the target networks and both Adams' moments.
+    pub fn save_into(&self, checkpoint: &mut Checkpoint, prefix: &str, training_state: bool) {
+        self.actor.save_into(checkpoint, &format!("{prefix}.actor"));
+        self.critic
+            .save_into(checkpoint, &format!("{prefix}.critic"));
+        self.obs_normalizer
+            .save_into(checkpoint, &format!("{prefix}.obs_normalizer"));
+        self.goal_normalizer
+            .save_into(checkpoint, &format!("{prefix}.goal_normalizer"));
+        if training_state {
+            self.actor_target
+                .save_into(checkpoint, &format!("{prefix}.actor_target"));
+            self.critic_target
+                .save_into(checkpoint, &format!("{prefix}.critic_target"));
+            self.actor_optimizer
+                .save_into(checkpoint, &format!("{prefix}.actor_adam"));
+            self.critic_optimizer
+                .save_into(checkpoint, &format!("{prefix}.critic_adam"));
+        }
+    }
+
+    /// Loads what `save_into` saved; the networks' and normalisers' sizes must match.
+    pub fn load_from(
+        &mut self,
+        checkpoint: &Checkpoint,
+        prefix: &str,
+        path: &Path,
+        training_state: bool,
+    ) -> std::result::Result<(), CheckpointError> {
+        self.actor
+            .load_from(checkpoint, &format!("{prefix}.actor"), path)?;
+        self.critic
+            .load_from(checkpoint, &format!("{prefix}.critic"), path)?;
+        self.obs_normalizer = Normalizer::load_from(
+            checkpoint,
+            &format!("{prefix}.obs_normalizer"),
+            self.obs_size,
+            path,
+        )?;
+        self.goal_normalizer = Normalizer::load_from(
+            checkpoint,
+            &format!("{prefix}.goal_normalizer"),
+            GOAL_SIZE,
+            path,
+        )?;
+        if training_state {
+            self.actor_target
+                .load_from(checkpoint, &format!("{prefix}.actor_target"), path)?;
+            self.critic_target
+                .load_from(checkpoint, &format!("{prefix}.critic_target"), path)?;
+            self.actor_optimizer
+                .load_from(checkpoint, &format!("{prefix}.actor_adam"), path)?;
+            self.critic_optimizer
+                .load_from(checkpoint, &format!("{prefix}.critic_adam"), path)?;
+        }
+        Ok(())
     }
 
     pub fn obs_size(&self) -> usize {
@@ -194,17 +257,17 @@ impl Ddpg {
 
     /// Deterministic actions for rows of observations and goals (rows x 4).
     pub fn act(&self, obs: &[f64], goals: &[f64]) -> Vec<f32> {
-        let _ftz = crate::nets::FlushDenormals::new();
+        let _ftz = mamic_nn::mlp::FlushDenormals::new();
         tch::no_grad(|| {
             let x = self.inputs(obs, goals, None);
-            crate::nets::tensor_to_vec(&Self::policy(&self.actor, &x))
+            mamic_nn::mlp::tensor_to_vec(&Self::policy(&self.actor, &x))
         })
     }
 
     /// Q(o, g, u) of the main critic, one per row.
     pub fn q_values(&self, obs: &[f64], goals: &[f64], actions: &[f32]) -> Vec<f32> {
         tch::no_grad(|| {
-            crate::nets::tensor_to_vec(&self.critic.forward(&self.inputs(
+            mamic_nn::mlp::tensor_to_vec(&self.critic.forward(&self.inputs(
                 obs,
                 goals,
                 Some(actions),
@@ -251,14 +314,14 @@ impl Ddpg {
             .to_kind(Kind::Float)
             .view([rows, 1])
             .to_device(self.device);
-        crate::nets::tensor_to_vec(&self.critic_targets(&next_inputs, &rewards))
+        mamic_nn::mlp::tensor_to_vec(&self.critic_targets(&next_inputs, &rewards))
     }
 
     /// One critic and one actor step on a batch, both from the same (pre-update)
     /// networks. Gradients by hand (see `nets`): critic loss mean((y - Q)^2); actor loss
     /// -mean(Q(o, g, pi)) + action_l2 mean((pi / max_u)^2), through the critic's input.
     pub fn update(&mut self, batch: &TransitionBatch) -> UpdateStats {
-        let _ftz = crate::nets::FlushDenormals::new();
+        let _ftz = mamic_nn::mlp::FlushDenormals::new();
         tch::no_grad(|| {
             let (critic_grad, actor_grad, stats) = self.gradients(batch);
             let critic_step = OptimizerStep {
@@ -282,7 +345,7 @@ impl Ddpg {
                     let steps = [Mutex::new(Some(critic_step)), Mutex::new(Some(actor_step))];
                     pool.run(2, &|i| {
                         let step = steps[i].lock().unwrap().take();
-                        let _ftz = crate::nets::FlushDenormals::new();
+                        let _ftz = mamic_nn::mlp::FlushDenormals::new();
                         step.expect("each step runs once").run();
                     });
                 }
@@ -317,7 +380,7 @@ impl Ddpg {
                 pool.run(2, &|half| {
                     let &(agent, inputs, next_inputs, actions, rewards) = shared.get();
                     // Per-thread state: each half may run on the pool's other thread.
-                    let _ftz = crate::nets::FlushDenormals::new();
+                    let _ftz = mamic_nn::mlp::FlushDenormals::new();
                     tch::no_grad(|| {
                         if half == 0 {
                             let grad = agent.critic_gradient(inputs, next_inputs, actions, rewards);
@@ -512,7 +575,7 @@ mod tests {
     /// The libraries the float32 products can run on here.
     fn cpu_matmuls() -> Vec<CpuMatmul> {
         let mut libraries = vec![CpuMatmul::Libtorch];
-        if crate::cpu_gemm::gemm_crate_runs_here() {
+        if mamic_nn::cpu_gemm::gemm_crate_runs_here() {
             libraries.push(CpuMatmul::Gemm);
         }
         libraries

@@ -27,6 +27,15 @@ pub enum CoreError {
     Invalid(String),
 }
 
+impl From<mamic_nn::CheckpointError> for CoreError {
+    fn from(e: mamic_nn::CheckpointError) -> Self {
+        CoreError::Checkpoint {
+            path: e.path,
+            message: e.message,
+        }
+    }
+}
+
 pub type Result<T> = std::result::Result<T, CoreError>;
 
 /// Attaches a path to an io error.

@@ -1,8 +1,8 @@
 //! Who chooses each training episode's behaviour goal: the plug-in point for the
 //! curricula (GAN goals, sub-goal stages). The default is the task's own desired goal.
 use crate::replay::{Episode, GOAL_SIZE};
-use mamic_sim::rng::Rng;
 use mamic_sim::GoalObs;
+use mamic_util::rng::Rng;
 
 pub trait BehaviourGoals: Send {
     /// The goal a new training episode pursues, from its first observation.

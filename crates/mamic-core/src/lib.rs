@@ -1,17 +1,16 @@
 //! mamic-core: the learner. DDPG + Hindsight Experience Replay on tch (libtorch), with
 //! the two plug-in points the curricula use: `goals::BehaviourGoals` (who picks each
 //! episode's goal) and `relabel::GoalRelabeler` (how a batch's goals are relabelled).
-pub mod adam;
+pub mod batch;
 pub mod bench;
-pub mod checkpoint;
 pub mod config;
-pub mod cpu_gemm;
 pub mod ddpg;
 pub mod error;
+pub mod evaluate;
 pub mod goals;
 pub mod metrics;
-pub mod nets;
 pub mod normalizer;
+pub mod presets;
 pub mod relabel;
 pub mod replay;
 pub mod rollout;

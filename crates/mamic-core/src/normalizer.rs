@@ -1,7 +1,9 @@
 //! Running mean/std normaliser of baselines' HER (`FETCH_SPEC.md` §2.2): statistics over
 //! all data seen (not an EMA), std = sqrt(max(eps^2, var)), inputs clipped raw at
 //! `clip_obs` before the statistics and normalised values clipped at `clip`.
+use mamic_nn::checkpoint::{Array, Checkpoint, CheckpointError};
 use serde::{Deserialize, Serialize};
+use std::path::Path;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Normalizer {
@@ -81,6 +83,69 @@ impl Normalizer {
         for (j, (&x, o)) in row.iter().zip(out.iter_mut()).enumerate() {
             *o = self.normalize_one(j, x);
         }
+    }
+
+    /// Saves the statistics as `{prefix}.{sum,sum_sq,mean,std}` [size] (float64) and the
+    /// settings and count as the metadata `{prefix}`: a reader normalises with
+    /// clip((clip(x, ±clip_obs) - mean) / std, ±clip).
+    pub fn save_into(&self, checkpoint: &mut Checkpoint, prefix: &str) {
+        for (name, values) in [
+            ("sum", &self.sum),
+            ("sum_sq", &self.sum_sq),
+            ("mean", &self.mean),
+            ("std", &self.std),
+        ] {
+            checkpoint.put_flat(&format!("{prefix}.{name}"), Array::F64(values.clone()));
+        }
+        checkpoint.put_meta(
+            prefix,
+            serde_json::json!({
+                "size": self.size, "eps": self.eps, "clip": self.clip,
+                "clip_obs": self.clip_obs, "count": self.count,
+            }),
+        );
+    }
+
+    /// Loads what `save_into` saved; the size must be `size`.
+    pub fn load_from(
+        checkpoint: &Checkpoint,
+        prefix: &str,
+        size: usize,
+        path: &Path,
+    ) -> std::result::Result<Self, CheckpointError> {
+        #[derive(Deserialize)]
+        struct Meta {
+            size: usize,
+            eps: f64,
+            clip: f64,
+            clip_obs: f64,
+            count: f64,
+        }
+        let meta: Meta = checkpoint.meta(path, prefix)?;
+        let vector = |name: &str| -> std::result::Result<Vec<f64>, CheckpointError> {
+            let v = checkpoint.f64(path, &format!("{prefix}.{name}"))?;
+            if v.len() != size || meta.size != size {
+                return Err(CheckpointError {
+                    path: path.into(),
+                    message: format!(
+                        "`{prefix}.{name}` has {} values; the scene's {prefix} has {size}",
+                        v.len()
+                    ),
+                });
+            }
+            Ok(v.to_vec())
+        };
+        Ok(Normalizer {
+            size,
+            eps: meta.eps,
+            clip: meta.clip,
+            clip_obs: meta.clip_obs,
+            sum: vector("sum")?,
+            sum_sq: vector("sum_sq")?,
+            count: meta.count,
+            mean: vector("mean")?,
+            std: vector("std")?,
+        })
     }
 }
 

@@ -6,7 +6,7 @@
 //! one of the goals achieved *after* the action at t, the final one included.
 use crate::config::ReplayStrategy;
 use crate::replay::{EpisodeStore, GoalSource, TransitionIndex, GOAL_SIZE};
-use mamic_sim::rng::Rng;
+use mamic_util::rng::Rng;
 
 /// Chooses the training goal of each sampled transition.
 pub trait GoalRelabeler: Send {
@@ -59,7 +59,7 @@ impl GoalRelabeler for HerRelabeler {
             .iter()
             .map(|ix| {
                 // One coin per row, drawn even when the strategy is None, keeps the
-                // generator's stream independent of the strategy.
+                // random stream independent of the strategy.
                 let coin = rng.unit();
                 if self.strategy != ReplayStrategy::None && coin < self.probability {
                     let source = self.source_index(ix.t, horizon, rng);

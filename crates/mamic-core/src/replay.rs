@@ -1,13 +1,13 @@
 //! Episode replay for off-policy goal-conditioned learners (baselines' `replay_buffer.py`):
-//! whole episodes are stored, goals are relabelled when a batch is sampled (see
-//! `relabel.rs`) and rewards are recomputed by the scene's own batched `compute_reward`.
+//! whole episodes are stored, goals are relabelled when a batch is sampled (`batch.rs`,
+//! by a `relabel::GoalRelabeler`) and rewards are recomputed by the scene's own batched `compute_reward`.
 //!
 //! An episode of T steps holds T+1 observations and achieved goals (index T is the state
 //! after the last step), T actions, one behaviour goal, and, for scenes whose reward needs
 //! it (receptor), T+1 activation flags (flag t+1 is the one after step t).
-use crate::checkpoint::{Array, Checkpoint};
-use crate::relabel::GoalRelabeler;
-use mamic_sim::rng::Rng;
+use mamic_nn::checkpoint::{Array, Checkpoint};
+use mamic_sim::env::ACTION_SIZE;
+use mamic_util::rng::Rng;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -58,77 +58,6 @@ pub enum GoalSource {
     External,
 }
 
-/// A sampled, relabelled batch, ready for the learner (row-major, f64 before normalising).
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct TransitionBatch {
-    pub obs: Vec<f64>,
-    pub next_obs: Vec<f64>,
-    pub goals: Vec<f64>,
-    pub actions: Vec<f32>,
-    pub rewards: Vec<f64>,
-    pub indices: Vec<TransitionIndex>,
-    pub sources: Vec<GoalSource>,
-}
-
-impl TransitionBatch {
-    pub fn len(&self) -> usize {
-        self.indices.len()
-    }
-    pub fn is_empty(&self) -> bool {
-        self.indices.is_empty()
-    }
-}
-
-/// The batched reward function of the scene (mamic-sim's `compute_reward`).
-pub type RewardFn<'a> = dyn Fn(&[f64], &[f64], Option<&[bool]>) -> mamic_sim::Result<Vec<f64>> + 'a;
-
-/// Samples `batch` transitions uniformly (episode, then t in 0..T), relabels their goals
-/// and recomputes rewards as compute_reward(achieved[t+1], goal, activated[t+1]).
-pub fn sample_transitions(
-    store: &dyn EpisodeStore,
-    batch: usize,
-    relabeler: &mut dyn GoalRelabeler,
-    reward: &RewardFn,
-    rng: &mut Rng,
-) -> mamic_sim::Result<TransitionBatch> {
-    let (n, horizon, obs_size) = (store.episode_count(), store.horizon(), store.obs_size());
-    assert!(n > 0, "cannot sample from an empty replay buffer");
-    let indices: Vec<TransitionIndex> = (0..batch)
-        .map(|_| TransitionIndex {
-            episode: rng.below(n),
-            t: rng.below(horizon),
-        })
-        .collect();
-    let relabelled = relabeler.relabel(store, &indices, rng);
-    let mut out = TransitionBatch {
-        obs: Vec::with_capacity(batch * obs_size),
-        next_obs: Vec::with_capacity(batch * obs_size),
-        goals: Vec::with_capacity(batch * GOAL_SIZE),
-        actions: Vec::with_capacity(batch * 4),
-        rewards: Vec::new(),
-        indices,
-        sources: Vec::with_capacity(batch),
-    };
-    let mut next_achieved = Vec::with_capacity(batch * GOAL_SIZE);
-    let mut flags = Vec::with_capacity(batch);
-    for (ix, (goal, source)) in out.indices.iter().zip(relabelled) {
-        let (e, t) = (ix.episode, ix.t);
-        out.obs.extend(store.obs(e, t).iter().map(|&x| x as f64));
-        out.next_obs
-            .extend(store.obs(e, t + 1).iter().map(|&x| x as f64));
-        out.actions.extend_from_slice(store.action(e, t));
-        out.goals.extend_from_slice(&goal);
-        out.sources.push(source);
-        next_achieved.extend_from_slice(&store.achieved(e, t + 1));
-        if let Some(f) = store.activated(e, t + 1) {
-            flags.push(f);
-        }
-    }
-    let flags = (flags.len() == batch && batch > 0).then_some(flags.as_slice());
-    out.rewards = reward(&next_achieved, &out.goals, flags)?;
-    Ok(out)
-}
-
 /// Fresh episodes viewed as a store (the normaliser samples from them).
 pub struct EpisodeSlice<'a> {
     episodes: &'a [Episode],
@@ -139,7 +68,7 @@ pub struct EpisodeSlice<'a> {
 impl<'a> EpisodeSlice<'a> {
     pub fn new(episodes: &'a [Episode]) -> Self {
         let first = &episodes[0];
-        let horizon = first.actions.len() / 4;
+        let horizon = first.actions.len() / ACTION_SIZE;
         EpisodeSlice {
             episodes,
             horizon,
@@ -169,7 +98,7 @@ impl EpisodeStore for EpisodeSlice<'_> {
         self.episodes[e].goal
     }
     fn action(&self, e: usize, t: usize) -> &[f32] {
-        &self.episodes[e].actions[t * 4..(t + 1) * 4]
+        &self.episodes[e].actions[t * ACTION_SIZE..(t + 1) * ACTION_SIZE]
     }
     fn activated(&self, e: usize, t: usize) -> Option<bool> {
         self.episodes[e].activated.as_ref().map(|f| f[t])
@@ -242,7 +171,7 @@ impl ReplayBuffer {
         for ep in episodes {
             assert_eq!(
                 ep.actions.len(),
-                self.meta.horizon * 4,
+                self.meta.horizon * ACTION_SIZE,
                 "episode length differs from the buffer's horizon"
             );
             assert_eq!(
@@ -276,7 +205,8 @@ impl ReplayBuffer {
         self.achieved
             .resize(self.achieved.len() + (h + 1) * GOAL_SIZE, 0.0);
         self.goals.resize(self.goals.len() + GOAL_SIZE, 0.0);
-        self.actions.resize(self.actions.len() + h * 4, 0.0);
+        self.actions
+            .resize(self.actions.len() + h * ACTION_SIZE, 0.0);
         if self.meta.has_flags {
             self.flags.resize(self.flags.len() + h + 1, false);
         }
@@ -288,7 +218,8 @@ impl ReplayBuffer {
         self.achieved[slot * (h + 1) * GOAL_SIZE..(slot + 1) * (h + 1) * GOAL_SIZE]
             .copy_from_slice(&ep.achieved);
         self.goals[slot * GOAL_SIZE..(slot + 1) * GOAL_SIZE].copy_from_slice(&ep.goal);
-        self.actions[slot * h * 4..(slot + 1) * h * 4].copy_from_slice(&ep.actions);
+        self.actions[slot * h * ACTION_SIZE..(slot + 1) * h * ACTION_SIZE]
+            .copy_from_slice(&ep.actions);
         if let Some(f) = &ep.activated {
             self.flags[slot * (h + 1)..(slot + 1) * (h + 1)].copy_from_slice(f);
         }
@@ -296,35 +227,62 @@ impl ReplayBuffer {
 }
 
 impl ReplayBuffer {
-    /// Adds the buffer's arrays to a checkpoint and returns its metadata.
-    pub fn save_into(&self, checkpoint: &mut Checkpoint) -> BufferMeta {
-        checkpoint.push("replay.obs", Array::F32(self.obs.clone()));
-        checkpoint.push("replay.achieved", Array::F64(self.achieved.clone()));
-        checkpoint.push("replay.goals", Array::F64(self.goals.clone()));
-        checkpoint.push("replay.actions", Array::F32(self.actions.clone()));
-        checkpoint.push("replay.flags", Array::Bool(self.flags.clone()));
-        self.meta
+    /// Saves the stored episodes as `{prefix}.obs` [episodes, T+1, obs], `.achieved`
+    /// [episodes, T+1, 3], `.goals` [episodes, 3], `.actions` [episodes, T, 4] and
+    /// `.flags` [episodes, T+1] (empty where the scene has none), and the buffer's
+    /// bookkeeping as the metadata `{prefix}`.
+    pub fn save_into(&self, checkpoint: &mut Checkpoint, prefix: &str) {
+        let (n, h, o) = (self.meta.len, self.meta.horizon, self.meta.obs_size);
+        let flag_rows = if self.meta.has_flags { n } else { 0 };
+        let name = |part: &str| format!("{prefix}.{part}");
+        checkpoint.put(&name("obs"), &[n, h + 1, o], Array::F32(self.obs.clone()));
+        checkpoint.put(
+            &name("achieved"),
+            &[n, h + 1, GOAL_SIZE],
+            Array::F64(self.achieved.clone()),
+        );
+        checkpoint.put(
+            &name("goals"),
+            &[n, GOAL_SIZE],
+            Array::F64(self.goals.clone()),
+        );
+        checkpoint.put(
+            &name("actions"),
+            &[n, h, ACTION_SIZE],
+            Array::F32(self.actions.clone()),
+        );
+        checkpoint.put(
+            &name("flags"),
+            &[flag_rows, h + 1],
+            Array::Bool(self.flags.clone()),
+        );
+        checkpoint.put_meta(
+            prefix,
+            serde_json::to_value(self.meta).expect("buffer metadata serialises"),
+        );
     }
 
     /// Rebuilds a buffer saved by `save_into`, checking every array's length.
     pub fn load_from(
-        meta: BufferMeta,
         checkpoint: &Checkpoint,
+        prefix: &str,
         path: &Path,
     ) -> crate::error::Result<Self> {
+        let name = |part: &str| format!("{prefix}.{part}");
+        let meta: BufferMeta = checkpoint.meta(path, prefix)?;
         let buffer = ReplayBuffer {
             meta,
-            obs: checkpoint.f32(path, "replay.obs")?.to_vec(),
-            achieved: checkpoint.f64(path, "replay.achieved")?.to_vec(),
-            goals: checkpoint.f64(path, "replay.goals")?.to_vec(),
-            actions: checkpoint.f32(path, "replay.actions")?.to_vec(),
-            flags: checkpoint.bools(path, "replay.flags")?.to_vec(),
+            obs: checkpoint.f32(path, &name("obs"))?.to_vec(),
+            achieved: checkpoint.f64(path, &name("achieved"))?.to_vec(),
+            goals: checkpoint.f64(path, &name("goals"))?.to_vec(),
+            actions: checkpoint.f32(path, &name("actions"))?.to_vec(),
+            flags: checkpoint.bools(path, &name("flags"))?.to_vec(),
         };
         let (n, h, o) = (meta.len, meta.horizon, meta.obs_size);
         let sizes_ok = buffer.obs.len() == n * (h + 1) * o
             && buffer.achieved.len() == n * (h + 1) * GOAL_SIZE
             && buffer.goals.len() == n * GOAL_SIZE
-            && buffer.actions.len() == n * h * 4
+            && buffer.actions.len() == n * h * ACTION_SIZE
             && buffer.flags.len() == if meta.has_flags { n * (h + 1) } else { 0 }
             && n <= meta.capacity;
         if !sizes_ok {
@@ -363,8 +321,8 @@ impl EpisodeStore for ReplayBuffer {
         ]
     }
     fn action(&self, e: usize, t: usize) -> &[f32] {
-        let s = (e * self.meta.horizon + t) * 4;
-        &self.actions[s..s + 4]
+        let s = (e * self.meta.horizon + t) * ACTION_SIZE;
+        &self.actions[s..s + ACTION_SIZE]
     }
     fn activated(&self, e: usize, t: usize) -> Option<bool> {
         self.meta

@@ -1,12 +1,13 @@
 //! Rollout workers: N environments stepped together, the actor acting on all of them in
 //! one batch. Each episode's reset seed is given by the caller, so a run is reproducible
 //! whatever the thread count.
-use crate::ddpg::{explore, Ddpg, ACTION_SIZE};
+use crate::ddpg::{explore, Ddpg};
 use crate::goals::BehaviourGoals;
 use crate::replay::{Episode, GOAL_SIZE};
-use mamic_sim::rng::Rng;
+use mamic_sim::env::ACTION_SIZE;
 use mamic_sim::vec_env::VecEnv;
 use mamic_sim::{GoalEnv, RewardInfo};
+use mamic_util::rng::Rng;
 
 /// Exploration settings of a training rollout (none: deterministic test rollouts).
 #[derive(Clone, Copy, Debug)]
@@ -67,7 +68,8 @@ impl<E: GoalEnv> RolloutWorkers<E> {
 
     /// Runs one episode on every env (env i reset with `seeds[i]`). With `goals`, the
     /// behaviour goal is chosen by it; without, it is the task's desired goal.
-    /// `with_q` also evaluates the critic on every action taken.
+    /// `with_q` also evaluates the critic on every action taken. `observe`, if given,
+    /// sees the environments after the reset and after every step.
     pub fn run(
         &mut self,
         agent: &Ddpg,
@@ -76,6 +78,7 @@ impl<E: GoalEnv> RolloutWorkers<E> {
         exploration: Option<Exploration>,
         with_q: bool,
         rng: &mut Rng,
+        mut observe: Option<&mut dyn FnMut(&VecEnv<E>)>,
     ) -> mamic_sim::Result<RolloutResult> {
         let n = self.envs.len();
         assert_eq!(seeds.len(), n, "one seed per environment");
@@ -104,6 +107,9 @@ impl<E: GoalEnv> RolloutWorkers<E> {
             ep.achieved.extend_from_slice(&s.achieved_goal);
             current_obs.extend_from_slice(&s.observation);
         }
+        if let Some(f) = observe.as_deref_mut() {
+            f(&self.envs);
+        }
         let mut q_sum = 0.0;
         let mut flags: Vec<Vec<bool>> = vec![Vec::new(); n];
         for _ in 0..self.horizon {
@@ -125,6 +131,9 @@ impl<E: GoalEnv> RolloutWorkers<E> {
                 .map(|a| [a[0] as f64, a[1] as f64, a[2] as f64, a[3] as f64])
                 .collect();
             let steps = self.envs.step(&env_actions)?;
+            if let Some(f) = observe.as_deref_mut() {
+                f(&self.envs);
+            }
             current_obs.clear();
             for (i, (ep, step)) in episodes.iter_mut().zip(&steps).enumerate() {
                 ep.actions

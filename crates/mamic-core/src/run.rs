@@ -3,8 +3,10 @@
 //! - `config.toml`: the resolved config, written before training starts;
 //! - `metrics.csv`: one row per epoch (rewritten whole, atomically, each epoch);
 //! - `learning_curve.svg`: test and train success against epochs, redrawn each epoch;
-//! - `checkpoint_latest.mamic`: the whole training state after the last epoch (resume);
-//! - `checkpoint_best.mamic`: the policy with the best test success so far (evaluation).
+//! - `checkpoint_latest.safetensors`: the whole training state after the last epoch
+//!   (resume);
+//! - `checkpoint_best.safetensors`: the policy with the best test success so far
+//!   (evaluation).
 //!
 //! Every file is written atomically, so a run killed at any moment (kill -9 included)
 //! leaves the files of its last finished epoch, and `resume` continues from them.
@@ -12,16 +14,18 @@ use crate::config::TrainConfig;
 use crate::error::{io_at, CoreError, Result};
 use crate::metrics::{csv, learning_curve_svg, MetricsRow};
 use crate::trainer::{CheckpointKind, CycleReport, Trainer};
-use mamic_sim::atomic::write_bytes_atomically;
 use mamic_sim::vec_env::VecEnv;
 use mamic_sim::GoalEnv;
+use mamic_util::atomic::write_bytes_atomically;
 use std::path::{Path, PathBuf};
 
 pub const CONFIG_FILE: &str = "config.toml";
 pub const METRICS_FILE: &str = "metrics.csv";
 pub const CURVE_FILE: &str = "learning_curve.svg";
-pub const LATEST_CHECKPOINT: &str = "checkpoint_latest.mamic";
-pub const BEST_CHECKPOINT: &str = "checkpoint_best.mamic";
+pub const LATEST_CHECKPOINT: &str = "checkpoint_latest.safetensors";
+pub const BEST_CHECKPOINT: &str = "checkpoint_best.safetensors";
+/// The checkpoint names of runs made before checkpoints were safetensors files.
+const OLD_CHECKPOINTS: [&str; 2] = ["checkpoint_latest.mamic", "checkpoint_best.mamic"];
 
 /// What the loop tells a front end.
 pub enum RunEvent<'a> {
@@ -96,7 +100,7 @@ pub fn train<E: GoalEnv>(
 /// checkpoint to hand to `Trainer::from_checkpoint` once the environments are built.
 pub fn open_for_resume(
     dir: &Path,
-) -> Result<(TrainConfig, crate::checkpoint::Checkpoint, PathBuf)> {
+) -> Result<(TrainConfig, mamic_nn::checkpoint::Checkpoint, PathBuf)> {
     if !dir.is_dir() {
         return Err(CoreError::Invalid(format!(
             "--resume {}: no such run directory",
@@ -105,6 +109,7 @@ pub fn open_for_resume(
     }
     let path = dir.join(LATEST_CHECKPOINT);
     if !path.exists() {
+        refuse_old_checkpoints(dir)?;
         return Err(CoreError::Checkpoint {
             path,
             message:
@@ -116,6 +121,18 @@ pub fn open_for_resume(
     Ok((config, ck, path))
 }
 
+/// A run directory of an earlier mamic holds checkpoints in the old container: reading
+/// one gives the error that says how to proceed with it.
+fn refuse_old_checkpoints(dir: &Path) -> Result<()> {
+    for name in OLD_CHECKPOINTS {
+        let old = dir.join(name);
+        if old.exists() {
+            mamic_nn::checkpoint::Checkpoint::load(&old)?;
+        }
+    }
+    Ok(())
+}
+
 /// Resolves a path given to `eval`: a checkpoint file, or a run directory (its best
 /// checkpoint, else its latest).
 pub fn checkpoint_path(target: &Path) -> Result<PathBuf> {
@@ -125,6 +142,7 @@ pub fn checkpoint_path(target: &Path) -> Result<PathBuf> {
                 return Ok(target.join(name));
             }
         }
+        refuse_old_checkpoints(target)?;
         return Err(CoreError::Checkpoint {
             path: target.into(),
             message: "the run directory holds no checkpoint".into(),
@@ -143,10 +161,10 @@ pub fn checkpoint_path(target: &Path) -> Result<PathBuf> {
 /// one thread per core (more threads than cores only take turns). Env results do not
 /// depend on the thread count.
 pub fn scene_envs(config: &TrainConfig) -> VecEnv {
-    let workers = config.worker_count();
+    let workers = config.run.workers;
     VecEnv::new(
         &config.scene_config(),
         workers,
-        workers.min(mamic_sim::vec_env::available_cores()),
+        workers.min(mamic_util::available_cores()),
     )
 }

@@ -5,21 +5,22 @@
 //! deterministic test episodes on the task's own goals.
 //!
 //! Everything that decides the future of a run (networks, targets, optimiser moments,
-//! normalisers, replay buffer, the generator, counters) is in `checkpoint()`, so that a
+//! normalisers, replay buffer, the random number generator, counters) is in `checkpoint()`, so that a
 //! resumed run continues exactly as one that never stopped.
-use crate::checkpoint::{Array, Checkpoint};
-use crate::config::{Algo, TrainConfig};
+use crate::batch::sample_transitions;
+use crate::config::{Algo, DeviceName, TrainConfig};
 use crate::ddpg::{Ddpg, UpdateStats};
 use crate::error::{CoreError, Result};
+use crate::evaluate::evaluate;
 use crate::goals::{BehaviourGoals, TaskGoals};
 use crate::metrics::MetricsRow;
-use crate::normalizer::Normalizer;
 use crate::relabel::{GoalRelabeler, HerRelabeler};
-use crate::replay::{sample_transitions, BufferMeta, EpisodeSlice, ReplayBuffer};
+use crate::replay::{EpisodeSlice, ReplayBuffer};
 use crate::rollout::{Exploration, RolloutWorkers};
-use mamic_sim::rng::{derive_seed, Rng};
+use mamic_nn::checkpoint::Checkpoint;
 use mamic_sim::vec_env::VecEnv;
 use mamic_sim::GoalEnv;
+use mamic_util::rng::{derive_seed, Rng};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::time::Instant;
@@ -64,24 +65,36 @@ pub struct Trainer<E: GoalEnv> {
     progress: Progress,
 }
 
+/// The trainer's own metadata entry (`trainer`) in a checkpoint; the agent, the replay
+/// buffer and (later) the curriculum save their own parts beside it.
 #[derive(Serialize, Deserialize)]
-struct CheckpointMeta {
+struct TrainerMeta {
+    /// "latest" (the whole training state) or "best" (the policy alone).
     kind: String,
     config: TrainConfig,
     progress: Progress,
     rng: [u64; 4],
-    obs_normalizer: Normalizer,
-    goal_normalizer: Normalizer,
-    actor_adam_steps: u64,
-    critic_adam_steps: u64,
-    buffer: Option<BufferMeta>,
 }
+
+/// The checkpoint's component prefixes.
+const TRAINER_PART: &str = "trainer";
+const AGENT_PART: &str = "agent";
+const REPLAY_PART: &str = "replay";
 
 /// Which checkpoint: `Latest` carries the whole training state, `Best` only the policy.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum CheckpointKind {
     Latest,
     Best,
+}
+
+impl CheckpointKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            CheckpointKind::Latest => "latest",
+            CheckpointKind::Best => "best",
+        }
+    }
 }
 
 /// The libtorch device of `run.device`: "cpu", "cuda" (= "cuda:0") or "cuda:N", the
@@ -94,8 +107,8 @@ pub fn torch_device(name: &str) -> Result<tch::Device> {
         })
     };
     let index = match crate::config::parse_device(name) {
-        Some(None) => return Ok(tch::Device::Cpu),
-        Some(Some(index)) => index,
+        Some(DeviceName::Cpu) => return Ok(tch::Device::Cpu),
+        Some(DeviceName::Cuda(index)) => index,
         None => return bad(format!("{name:?} is not `cpu`, `cuda` or `cuda:N`")),
     };
     let visible = tch::Cuda::device_count().max(0) as usize;
@@ -161,6 +174,10 @@ impl<E: GoalEnv> Trainer<E> {
     pub fn agent_mut(&mut self) -> &mut Ddpg {
         &mut self.agent
     }
+    /// The agent and the rollout workers together (an evaluation acts with one on the other).
+    pub fn agent_and_workers_mut(&mut self) -> (&Ddpg, &mut RolloutWorkers<E>) {
+        (&self.agent, &mut self.workers)
+    }
     pub fn buffer(&self) -> &ReplayBuffer {
         &self.buffer
     }
@@ -193,6 +210,7 @@ impl<E: GoalEnv> Trainer<E> {
             Some(exploration),
             false,
             &mut self.rng,
+            None,
         )?;
         let episodes = result.episodes;
         self.progress.train_episodes += episodes.len() as u64;
@@ -243,29 +261,29 @@ impl<E: GoalEnv> Trainer<E> {
         Ok(stats)
     }
 
-    /// Deterministic test episodes on the task's goals: (success rate, mean Q).
+    /// The epoch's test phase: deterministic episodes on the task's goals
+    /// (`evaluate::evaluate`), each seed used once over the run; (success rate, mean Q).
     pub fn test(&mut self) -> Result<(f64, f64)> {
-        let rounds = self.config.schedule.test_episodes_per_worker;
-        let (mut successes, mut episodes, mut q_sum) = (0usize, 0usize, 0.0);
-        for _ in 0..rounds {
-            let seeds = self.episode_seeds(STREAM_TEST_EPISODES, self.progress.test_episodes);
-            let result = self.workers.run(
-                &self.agent,
-                &seeds,
-                &mut TaskGoals,
-                None,
-                true,
-                &mut self.rng,
-            )?;
-            self.progress.test_episodes += result.episodes.len() as u64;
-            successes += result.episodes.iter().filter(|e| e.success).count();
-            episodes += result.episodes.len();
-            q_sum += result.mean_q;
-        }
-        if episodes == 0 {
-            return Ok((f64::NAN, f64::NAN));
-        }
-        Ok((successes as f64 / episodes as f64, q_sum / rounds as f64))
+        let rounds = self.config.schedule.test_episodes_per_worker as u64;
+        let per_round = self.workers.len() as u64;
+        let seeds: Vec<u64> = (0..rounds)
+            .flat_map(|r| {
+                self.episode_seeds(
+                    STREAM_TEST_EPISODES,
+                    self.progress.test_episodes + r * per_round,
+                )
+            })
+            .collect();
+        let result = evaluate(
+            &self.agent,
+            &mut self.workers,
+            &seeds,
+            true,
+            &mut self.rng,
+            None,
+        )?;
+        self.progress.test_episodes += result.episodes as u64;
+        Ok((result.success_rate(), result.mean_q))
     }
 
     /// Trains one epoch and returns its metrics row. `on_cycle` is called after each cycle.
@@ -336,103 +354,55 @@ impl<E: GoalEnv> Trainer<E> {
         better
     }
 
-    /// The training state (Latest) or the policy alone (Best).
+    /// The training state (Latest) or the policy alone (Best); each component writes
+    /// its own part.
     pub fn checkpoint(&self, kind: CheckpointKind) -> Checkpoint {
-        let mut ck = Checkpoint::new(serde_json::Value::Null);
-        ck.push("actor", Array::F32(self.agent.actor.to_vec()));
-        ck.push("critic", Array::F32(self.agent.critic.to_vec()));
-        let mut buffer = None;
-        if kind == CheckpointKind::Latest {
-            ck.push("actor_target", Array::F32(self.agent.actor_target.to_vec()));
-            ck.push(
-                "critic_target",
-                Array::F32(self.agent.critic_target.to_vec()),
-            );
-            for (name, adam) in [
-                ("actor_adam", &self.agent.actor_optimizer),
-                ("critic_adam", &self.agent.critic_optimizer),
-            ] {
-                let (_, m, v) = adam.state();
-                ck.push(&format!("{name}.m"), Array::F32(m));
-                ck.push(&format!("{name}.v"), Array::F32(v));
-            }
-            buffer = Some(self.buffer.save_into(&mut ck));
+        let mut ck = Checkpoint::new();
+        let latest = kind == CheckpointKind::Latest;
+        self.agent.save_into(&mut ck, AGENT_PART, latest);
+        if latest {
+            self.buffer.save_into(&mut ck, REPLAY_PART);
         }
-        let meta = CheckpointMeta {
-            kind: match kind {
-                CheckpointKind::Latest => "latest".into(),
-                CheckpointKind::Best => "best".into(),
-            },
+        let meta = TrainerMeta {
+            kind: kind.name().into(),
             config: self.config.clone(),
             progress: self.progress.clone(),
             rng: self.rng.state(),
-            obs_normalizer: self.agent.obs_normalizer.clone(),
-            goal_normalizer: self.agent.goal_normalizer.clone(),
-            actor_adam_steps: self.agent.actor_optimizer.steps(),
-            critic_adam_steps: self.agent.critic_optimizer.steps(),
-            buffer,
         };
-        ck.meta = serde_json::to_value(meta).expect("checkpoint metadata serialises");
+        ck.put_meta(
+            TRAINER_PART,
+            serde_json::to_value(meta).expect("checkpoint metadata serialises"),
+        );
         ck
     }
 
     /// The config stored in a checkpoint file (to rebuild its environments first).
     pub fn config_of(path: &Path) -> Result<(TrainConfig, Checkpoint)> {
         let ck = Checkpoint::load(path)?;
-        let meta: CheckpointMeta =
-            serde_json::from_value(ck.meta.clone()).map_err(|e| CoreError::Checkpoint {
-                path: path.into(),
-                message: format!("bad metadata: {e}"),
-            })?;
+        let meta: TrainerMeta = ck.meta(path, TRAINER_PART)?;
         Ok((meta.config, ck))
     }
 
     /// Rebuilds a trainer from a checkpoint: the whole training state from a Latest one,
     /// the policy (for evaluation) from a Best one.
     pub fn from_checkpoint(ck: &Checkpoint, path: &Path, envs: VecEnv<E>) -> Result<Self> {
-        let bad = |message: String| CoreError::Checkpoint {
-            path: path.into(),
-            message,
+        let meta: TrainerMeta = ck.meta(path, TRAINER_PART)?;
+        let latest = match meta.kind.as_str() {
+            "latest" => true,
+            "best" => false,
+            other => {
+                return Err(CoreError::Checkpoint {
+                    path: path.into(),
+                    message: format!("kind {other:?} is not `latest` or `best`"),
+                })
+            }
         };
-        let meta: CheckpointMeta = serde_json::from_value(ck.meta.clone())
-            .map_err(|e| bad(format!("bad metadata: {e}")))?;
-        let mut trainer = Trainer::new(meta.config.clone(), envs)?;
-        if meta.obs_normalizer.size() != trainer.agent.obs_size() {
-            return Err(bad(format!(
-                "observation size {} does not match the scene's {}",
-                meta.obs_normalizer.size(),
-                trainer.agent.obs_size()
-            )));
-        }
-        let agent = &mut trainer.agent;
-        let loaded =
-            agent.actor.load(ck.f32(path, "actor")?) && agent.critic.load(ck.f32(path, "critic")?);
-        if !loaded {
-            return Err(bad("network sizes do not match the config".into()));
-        }
-        agent.obs_normalizer = meta.obs_normalizer;
-        agent.goal_normalizer = meta.goal_normalizer;
+        let mut trainer = Trainer::new(meta.config, envs)?;
+        trainer.agent.load_from(ck, AGENT_PART, path, latest)?;
         trainer.progress = meta.progress;
         trainer.rng = Rng::from_state(meta.rng);
-        if let Some(buffer) = meta.buffer {
-            let agent = &mut trainer.agent;
-            let targets = agent.actor_target.load(ck.f32(path, "actor_target")?)
-                && agent.critic_target.load(ck.f32(path, "critic_target")?);
-            let adams = agent.actor_optimizer.restore(
-                meta.actor_adam_steps,
-                ck.f32(path, "actor_adam.m")?,
-                ck.f32(path, "actor_adam.v")?,
-            ) && agent.critic_optimizer.restore(
-                meta.critic_adam_steps,
-                ck.f32(path, "critic_adam.m")?,
-                ck.f32(path, "critic_adam.v")?,
-            );
-            if !(targets && adams) {
-                return Err(bad(
-                    "target or optimiser sizes do not match the networks".into()
-                ));
-            }
-            trainer.buffer = ReplayBuffer::load_from(buffer, ck, path)?;
+        if latest {
+            trainer.buffer = ReplayBuffer::load_from(ck, REPLAY_PART, path)?;
         }
         Ok(trainer)
     }

@@ -1,17 +1,18 @@
 //! HER's bookkeeping: where relabelled goals come from, and that recomputed rewards are
 //! the environment's own.
 mod common;
+use mamic_core::batch::sample_transitions;
 use mamic_core::config::ReplayStrategy;
 use mamic_core::ddpg::Ddpg;
 use mamic_core::goals::TaskGoals;
 use mamic_core::relabel::HerRelabeler;
-use mamic_core::replay::{sample_transitions, Episode, EpisodeStore, GoalSource, ReplayBuffer};
+use mamic_core::replay::{Episode, EpisodeStore, GoalSource, ReplayBuffer};
 use mamic_core::rollout::{Exploration, RolloutWorkers};
 use mamic_core::TrainConfig;
 use mamic_sim::expert::expert_for;
-use mamic_sim::rng::Rng;
 use mamic_sim::vec_env::VecEnv;
 use mamic_sim::{FetchEnv, GoalEnv, SceneConfig, SceneKind};
+use mamic_util::rng::Rng;
 
 const T: usize = 10;
 
@@ -167,6 +168,7 @@ fn recomputed_rewards_equal_the_environment_s() {
             Some(exploration),
             false,
             &mut rng,
+            None,
         )
         .unwrap()
         .episodes;

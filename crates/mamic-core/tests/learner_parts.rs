@@ -2,13 +2,14 @@
 //! and that a run resumed from a checkpoint equals one that never stopped.
 mod common;
 use common::*;
-use mamic_core::checkpoint::{Array, Checkpoint};
+use mamic_core::batch::TransitionBatch;
 use mamic_core::ddpg::Ddpg;
-use mamic_core::nets::Mlp;
-use mamic_core::replay::{GoalSource, TransitionBatch, TransitionIndex};
+use mamic_core::replay::{GoalSource, TransitionIndex};
 use mamic_core::trainer::CheckpointKind;
 use mamic_core::{Algo, TrainConfig, Trainer};
-use mamic_sim::rng::Rng;
+use mamic_nn::checkpoint::{Array, Checkpoint};
+use mamic_nn::mlp::Mlp;
+use mamic_util::rng::Rng;
 
 #[test]
 fn polyak_moves_targets_a_twentieth_of_the_way() {
@@ -73,37 +74,48 @@ fn critic_targets_are_clipped_to_minus_fifty_and_zero() {
 #[test]
 fn checkpoint_files_round_trip_and_detect_damage() {
     let dir = tempdir("ckpt");
-    let path = dir.join("a.mamic");
-    let mut ck = Checkpoint::new(serde_json::json!({"x": 1.5}));
-    ck.push("f", Array::F32(vec![1.0, -2.5, f32::MIN_POSITIVE]));
-    ck.push("d", Array::F64(vec![std::f64::consts::PI]));
-    ck.push("b", Array::Bool(vec![true, false]));
+    let path = dir.join("a.safetensors");
+    let mut ck = Checkpoint::new();
+    ck.put_meta("part", serde_json::json!({"x": 1.5}));
+    ck.put_flat("f", Array::F32(vec![1.0, -2.5, f32::MIN_POSITIVE]));
+    ck.put_flat("d", Array::F64(vec![std::f64::consts::PI]));
+    ck.put("b", &[1, 2], Array::Bool(vec![true, false]));
     ck.save(&path).unwrap();
     let back = Checkpoint::load(&path).unwrap();
     assert_eq!(back, ck);
-    let mut bytes = std::fs::read(&path).unwrap();
-    let middle = bytes.len() / 2;
-    bytes[middle] ^= 0x40;
-    std::fs::write(&path, &bytes).unwrap();
-    let err = Checkpoint::load(&path).unwrap_err().to_string();
-    assert!(err.contains("a.mamic") && err.contains("checksum"), "{err}");
+    let bytes = std::fs::read(&path).unwrap();
+    // A flipped bit in the data is caught by the digest, one in the header by the parser.
+    for (at, says) in [
+        (bytes.len() - 1, "sha256 mismatch"),
+        (bytes.len() / 2, "corrupt"),
+    ] {
+        let mut damaged = bytes.clone();
+        damaged[at] ^= 0x40;
+        std::fs::write(&path, &damaged).unwrap();
+        let err = Checkpoint::load(&path).unwrap_err().to_string();
+        assert!(
+            err.contains("a.safetensors") && err.contains(says),
+            "byte {at}: {err}"
+        );
+    }
     std::fs::write(&path, &bytes[..bytes.len() / 3]).unwrap();
-    assert!(Checkpoint::load(&path)
-        .unwrap_err()
-        .to_string()
-        .contains("checksum"));
-    let err = Checkpoint::load(&dir.join("missing.mamic"))
+    let err = Checkpoint::load(&path).unwrap_err().to_string();
+    assert!(
+        err.contains("a.safetensors") && err.contains("truncated"),
+        "{err}"
+    );
+    let err = Checkpoint::load(&dir.join("missing.safetensors"))
         .unwrap_err()
         .to_string();
     assert!(
-        err.contains("missing.mamic") && err.contains("no such file"),
+        err.contains("missing.safetensors") && err.contains("no such file"),
         "{err}"
     );
     std::fs::write(&path, b"not a checkpoint at all, just text").unwrap();
     assert!(Checkpoint::load(&path)
         .unwrap_err()
         .to_string()
-        .contains("bad magic"));
+        .contains("not a safetensors file"));
 }
 
 #[test]
@@ -192,7 +204,7 @@ fn same_seed_same_metrics_and_resume_equals_uninterrupted() {
 
     // One epoch, checkpoint to disk, a new process's worth of state from the file, the rest.
     let dir = tempdir("resume");
-    let path = dir.join("latest.mamic");
+    let path = dir.join("latest.safetensors");
     let mut first = Trainer::new(config.clone(), point_mass_envs(2)).unwrap();
     first.train_epoch(&mut |_| {}).unwrap();
     first

@@ -7,8 +7,8 @@
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
+use mamic_io::render::{render_rgb, RenderOptions};
 use mamic_sim::env::{compute_reward_batch, ACTION_SIZE};
-use mamic_sim::render::{render_rgb, RenderOptions};
 use mamic_sim::scene::SceneParams;
 use mamic_sim::vec_env::VecEnv;
 use mamic_sim::{AirGoals, FetchEnv, GoalEnv, GoalObs, RewardInfo, SceneConfig, SceneKind};
@@ -231,7 +231,7 @@ impl PyVecEnv {
             return Err(PyValueError::new_err("num_envs must be at least 1"));
         }
         let threads = if threads == 0 {
-            mamic_sim::vec_env::available_cores()
+            mamic_util::available_cores()
         } else {
             threads
         };

@@ -196,19 +196,7 @@ impl Parser<'_> {
                             "mesh geometry is not supported; use box, cylinder, capsule or sphere",
                         )),
                     };
-                let dims_ok = match kind {
-                    ShapeKind::Box { half_extents } => half_extents.iter().all(|h| *h > 0.0),
-                    ShapeKind::Cylinder {
-                        radius,
-                        half_height,
-                    }
-                    | ShapeKind::Capsule {
-                        radius,
-                        half_height,
-                    } => radius > 0.0 && half_height >= 0.0,
-                    ShapeKind::Sphere { radius } => radius > 0.0,
-                };
-                if !dims_ok {
+                if !kind.has_valid_lengths() {
                     return Err(self.invalid(element, "shape dimensions must be positive"));
                 }
                 Ok(LinkShape {

@@ -11,10 +11,10 @@
 use crate::arm_model::ArmModel;
 use crate::error::{Result, SimError};
 use crate::kinematics::{self, IkSettings};
-use crate::rng::Rng;
 use crate::scene::{sample_reset, SceneConfig, SceneKind, SceneParams};
 use crate::snapshot::{SceneSnapshot, ShapeInstance, ShapeKind};
 use crate::world::{gripper_rotation, ObjectState, World, WorldState, ENV_DT, SUBSTEPS};
+use mamic_util::rng::Rng;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use std::sync::Arc;
 
@@ -80,7 +80,7 @@ pub trait GoalEnv: Send {
     fn max_episode_steps(&self) -> usize {
         MAX_EPISODE_STEPS
     }
-    /// Starts an episode; with Some(seed) the env's generator is reseeded first.
+    /// Starts an episode; with Some(seed) the env's random number generator is reseeded first.
     fn reset(&mut self, seed: Option<u64>) -> GoalObs;
     fn step(&mut self, action: &[f64]) -> Result<Step>;
     /// Sparse reward for N rows of achieved and desired goals (flattened N x 3): 0 or -1.

@@ -3,7 +3,7 @@
 //! Numbers are Gymnasium-Robotics' Fetch tasks (see shared/reference/FETCH_SPEC.md §1)
 //! unless a scene is one of the paper's variants, whose regions are stated here.
 use crate::error::{Result, SimError};
-use crate::rng::Rng;
+use mamic_util::rng::Rng;
 
 /// Every scene, selectable by name.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]

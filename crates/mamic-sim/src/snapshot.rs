@@ -16,6 +16,45 @@ pub enum ShapeKind {
     Capsule { radius: f32, half_height: f32 },
 }
 
+impl ShapeKind {
+    /// The shape's lengths (m) with their names, in a fixed order: a box's three
+    /// half-extents, a sphere's radius, a cylinder's or capsule's radius and half height.
+    /// The one place that takes a shape's sizes apart (validation, recorders).
+    pub fn lengths(&self) -> Vec<(&'static str, f32)> {
+        match *self {
+            ShapeKind::Box {
+                half_extents: [x, y, z],
+            } => {
+                vec![
+                    ("half_extent_x", x),
+                    ("half_extent_y", y),
+                    ("half_extent_z", z),
+                ]
+            }
+            ShapeKind::Sphere { radius } => vec![("radius", radius)],
+            ShapeKind::Cylinder {
+                radius,
+                half_height,
+            }
+            | ShapeKind::Capsule {
+                radius,
+                half_height,
+            } => vec![("radius", radius), ("half_height", half_height)],
+        }
+    }
+
+    /// True if every length is positive (a capsule's or cylinder's half height may be 0).
+    pub fn has_valid_lengths(&self) -> bool {
+        self.lengths().iter().all(|&(name, value)| {
+            if name == "half_height" {
+                value >= 0.0
+            } else {
+                value > 0.0
+            }
+        })
+    }
+}
+
 /// One coloured primitive placed in the world.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ShapeInstance {

@@ -10,9 +10,9 @@
 //! pool lost about as much to waking its sleeping threads (see `spin_pool`).
 use crate::env::{FetchEnv, GoalEnv, GoalObs, RewardInfo, Step};
 use crate::error::{Result, SimError};
-use crate::rng::derive_seed;
 use crate::scene::SceneConfig;
-use crate::spin_pool::SpinPool;
+use mamic_util::rng::derive_seed;
+use mamic_util::spin_pool::SpinPool;
 use std::sync::Mutex;
 
 /// Any goal env can be vectorised; the Fetch-like env is the default.
@@ -20,13 +20,6 @@ pub struct VecEnv<E: GoalEnv = FetchEnv> {
     envs: Vec<E>,
     /// None when everything runs on the caller's thread.
     pool: Option<SpinPool>,
-}
-
-/// The number of cores this process may use (1 if unknown): the default thread count.
-pub fn available_cores() -> usize {
-    std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1)
 }
 
 /// A pool of `threads` threads for `n` envs, or None when one thread would do. If the
@@ -147,7 +140,7 @@ impl<E: GoalEnv> VecEnv<E> {
         self.reset_each(&seeds)
     }
 
-    /// Resets env i with `seeds[i]` (None: continue its own generator), on the threads
+    /// Resets env i with `seeds[i]` (None: continue its own random number generator), on the threads
     /// (a reset rebuilds the env's physics world; about a tenth of a step's cost).
     pub fn reset_each(&mut self, seeds: &[Option<u64>]) -> Vec<GoalObs> {
         assert_eq!(seeds.len(), self.envs.len(), "one seed per environment");
@@ -155,7 +148,7 @@ impl<E: GoalEnv> VecEnv<E> {
     }
 
     /// Resets, on the threads, the envs whose `mask` entry is true, each continuing its
-    /// own generator (a gymnasium-style autoreset after truncation); returns their new
+    /// own random number generator (a gymnasium-style autoreset after truncation); returns their new
     /// observations, None for the envs left as they were. A reset rebuilds the env's
     /// physics world: one at a time on the calling thread, the resets after each
     /// truncation kept the other threads waiting (`bench sim`, 8 envs on 2 threads: 1.88x

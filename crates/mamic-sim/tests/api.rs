@@ -1,7 +1,7 @@
 //! The goal-env contract: determinism, compute_reward, the vectorised env, bad input.
-use mamic_sim::rng::{derive_seed, Rng};
 use mamic_sim::vec_env::VecEnv;
 use mamic_sim::{FetchEnv, GoalEnv, RewardInfo, SceneConfig, SceneKind, SimError};
+use mamic_util::rng::{derive_seed, Rng};
 
 /// Every observation of a random-action episode, as raw bits.
 fn episode_bits(kind: SceneKind, seed: u64) -> Vec<u64> {

@@ -1,8 +1,8 @@
 //! One test over every scene: builds, resets, steps random actions; observation shape
 //! as declared; everything finite; the object never inside the table; the arm's links
 //! never through the table.
-use mamic_sim::rng::Rng;
 use mamic_sim::{AirGoals, FetchEnv, GoalEnv, SceneConfig, SceneKind};
+use mamic_util::rng::Rng;
 
 fn configs() -> Vec<SceneConfig> {
     let mut v: Vec<SceneConfig> = SceneKind::ALL

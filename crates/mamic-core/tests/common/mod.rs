@@ -6,8 +6,8 @@
 //! HER's relabelled goals teach it to go anywhere.
 #![allow(dead_code)]
 use mamic_sim::env::sparse_reward;
-use mamic_sim::rng::Rng;
 use mamic_sim::{GoalEnv, GoalObs, RewardInfo, Step, StepInfo};
+use mamic_util::rng::Rng;
 
 pub const HORIZON: usize = 20;
 pub const THRESHOLD: f64 = 0.15;

@@ -7,19 +7,17 @@ from gymnasium.vector.utils import batch_space
 
 from . import _mamic
 
-# gymnasium id -> (scene, air_goals)
-ENV_IDS = {
-    "mamic/Reach-v0": ("reach", "half"),
-    "mamic/Push-v0": ("push", "half"),
-    "mamic/Slide-v0": ("slide", "half"),
-    "mamic/PickAndPlace-v0": ("pick_and_place", "half"),
-    "mamic/PickAndPlaceUniform-v0": ("pick_and_place", "always"),
-    "mamic/PushHard-v0": ("push_hard", "half"),
-    "mamic/SlideHard-v0": ("slide_hard", "half"),
-    "mamic/PushFar-v0": ("push_far", "half"),
-    "mamic/SlideFar-v0": ("slide_far", "half"),
-    "mamic/Receptor-v0": ("receptor", "half"),
-}
+
+def _env_id(scene):
+    """gymnasium id of a scene: "pick_and_place" -> "mamic/PickAndPlace-v0"."""
+    return "mamic/" + "".join(part.capitalize() for part in scene.split("_")) + "-v0"
+
+
+# gymnasium id -> (scene, air_goals): one id per Rust scene (so a new scene needs no
+# change here), plus pick-and-place with its goals always in the air (the paper's
+# "uniform").
+ENV_IDS = {_env_id(scene): (scene, "half") for scene in _mamic.scene_names()}
+ENV_IDS["mamic/PickAndPlaceUniform-v0"] = ("pick_and_place", "always")
 
 
 def register_envs():
@@ -79,7 +77,7 @@ class MamicEnv(gym.Env):
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         if seed is None:
-            # Draw the Rust env's seed from gymnasium's generator, so that a seeded
+            # Draw the Rust env's seed from gymnasium's np_random, so that a seeded
             # first reset fixes every later episode too.
             seed = int(self.np_random.integers(0, 2**63 - 1))
         o, a, d = self._env.reset(seed)

@@ -7,21 +7,26 @@ found from ``$MAMIC_BIN``, then ``mamic`` on ``PATH``, then this checkout's
 gave it (the torch==2.13.0 wheel in the project's ``.venv``, see
 ``scripts/setup-libtorch.sh``); ``pip install mamic[train]`` declares that torch.
 
-``load`` reads a checkpoint (``checkpoint_best.mamic``) and gives a policy that acts on
-observations with numpy alone: evaluating a trained policy needs no PyTorch.
+``load`` reads a checkpoint (``checkpoint_best.safetensors``, checked against its
+sha256 entry) with the ``safetensors`` package and gives a policy that acts on
+observations with numpy alone: using a trained policy needs no PyTorch.
 """
 import csv
+import hashlib
 import json
 import os
 import shutil
-import struct
 import subprocess
 from pathlib import Path
 
 import numpy as np
+import safetensors
+import safetensors.numpy
 
-_MAGIC = b"MAMICKP1"
-_DTYPES = {"f32": np.float32, "f64": np.float64, "bool": np.bool_}
+_FORMAT = "mamic-checkpoint-2"
+# The container of earlier versions, refused with what to do.
+_OLD_MAGIC = b"MAMICKP1"
+_LAST_COMMIT_WITH_OLD_FORMAT = "aac5795"
 
 
 def _binary():
@@ -70,6 +75,20 @@ def train(scene, algo="her", epochs=None, seed=None, workers=None, config=None, 
     return read_metrics(run_dir)
 
 
+def evaluate(target, episodes=100, seed=12345):
+    """Deterministic episodes of a trained policy (a run directory, i.e. its best
+    checkpoint, or a checkpoint file), run by the Rust evaluator that the trainer's test
+    phase and ``mamic eval`` use. Returns a dict: ``success_rate``, ``successes``,
+    ``episodes``, ``epochs_done``, ``scene``, ``label``, ``checkpoint``, ``seed``.
+    Raises RuntimeError with the evaluator's message when it fails."""
+    args = [_binary(), "eval", str(target), "--episodes", str(episodes), "--seed", str(seed), "--json"]
+    result = subprocess.run(args, capture_output=True, text=True)
+    if result.returncode != 0:
+        message = (result.stderr or "").strip().splitlines()
+        raise RuntimeError(message[-1] if message else f"mamic eval exited with {result.returncode}")
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
 def read_metrics(run_dir):
     """metrics.csv of a run directory as a list of dicts of numbers."""
     with open(Path(run_dir) / "metrics.csv", newline="") as f:
@@ -77,39 +96,54 @@ def read_metrics(run_dir):
 
 
 def read_checkpoint(path):
-    """(metadata dict, {name: numpy array}) of a mamic checkpoint file."""
-    data = Path(path).read_bytes()
-    if len(data) < 24 or data[:8] != _MAGIC:
-        raise ValueError(f"{path}: not a mamic checkpoint (bad magic)")
-    (header_len,) = struct.unpack_from("<Q", data, 8)
-    header = json.loads(data[16 : 16 + header_len])
-    offset, arrays = 16 + header_len, {}
-    for entry in header["arrays"]:
-        dtype = np.dtype(_DTYPES[entry["dtype"]]).newbyteorder("<")
-        arrays[entry["name"]] = np.frombuffer(data, dtype=dtype, count=entry["len"], offset=offset)
-        offset += entry["len"] * dtype.itemsize
-    return header["meta"], arrays
+    """(metadata, tensors) of a mamic checkpoint (a safetensors file): metadata maps each
+    component ("trainer", "agent.obs_normalizer", ...) to its parsed JSON entry, tensors
+    maps names ("agent.actor.0.weight", ...) to numpy arrays. The file's sha256 entry is
+    checked, so a truncated, corrupt or edited file raises ValueError naming the file."""
+    path = Path(path)
+    data = path.read_bytes()
+    if data[:8] == _OLD_MAGIC:
+        raise ValueError(
+            f"{path}: written in the container of earlier mamic versions (MAMICKP1), which this version "
+            f"no longer reads: evaluate it with mamic at commit {_LAST_COMMIT_WITH_OLD_FORMAT}, or train again"
+        )
+    try:
+        tensors = safetensors.numpy.load(data)
+        with safetensors.safe_open(str(path), framework="np") as f:
+            metadata = dict(f.metadata() or {})
+    except Exception as e:  # the package raises its own SafetensorError, or OSError
+        raise ValueError(f"{path}: not a safetensors file, or truncated or corrupt ({e})") from None
+    if metadata.get("format") != _FORMAT:
+        raise ValueError(f"{path}: format {metadata.get('format')!r}, expected {_FORMAT!r}")
+    stored = metadata.pop("sha256", None)
+    digest = hashlib.sha256()
+    for key in sorted(metadata):
+        digest.update(key.encode() + b"\0" + metadata[key].encode() + b"\0")
+    for name in sorted(tensors):
+        digest.update(name.encode() + b"\0")
+        digest.update(np.ascontiguousarray(tensors[name]).tobytes())
+    if digest.hexdigest() != stored:
+        raise ValueError(f"{path}: corrupt or edited (sha256 mismatch)")
+    meta = {key: json.loads(value) for key, value in metadata.items() if key != "format"}
+    return meta, tensors
 
 
 class Policy:
     """A trained actor with its normalisers: ``act(observation dict) -> action (4,)``."""
 
-    def __init__(self, meta, actor):
-        config = meta["config"]["ddpg"]
-        self.obs_norm, self.goal_norm = meta["obs_normalizer"], meta["goal_normalizer"]
-        obs_size = self.obs_norm["size"]
-        sizes = [obs_size + 3] + [config["hidden_units"]] * config["hidden_layers"] + [4]
-        self.layers, offset = [], 0
-        for n_in, n_out in zip(sizes[:-1], sizes[1:]):
-            w = actor[offset : offset + n_in * n_out].reshape(n_out, n_in).astype(np.float64)
-            offset += n_in * n_out
-            b = actor[offset : offset + n_out].astype(np.float64)
-            offset += n_out
+    def __init__(self, meta, tensors, prefix="agent"):
+        trainer = meta["trainer"]
+        self.scene = trainer["config"]["scene"]["name"]
+        self.epochs = trainer["progress"]["epochs_done"]
+        self.layers, i = [], 0
+        while f"{prefix}.actor.{i}.weight" in tensors:
+            w = tensors[f"{prefix}.actor.{i}.weight"].astype(np.float64)
+            b = tensors[f"{prefix}.actor.{i}.bias"].astype(np.float64)
             self.layers.append((w, b))
-        if offset != len(actor):
-            raise ValueError(f"actor has {len(actor)} parameters; the config implies {offset}")
-        self.scene = meta["config"]["scene"]["name"]
-        self.epochs = meta["progress"]["epochs_done"]
+            i += 1
+        if not self.layers:
+            raise ValueError(f"the checkpoint has no {prefix}.actor layers")
+        self.obs_norm, self.goal_norm = ({**meta[f"{prefix}.{part}"], "mean": tensors[f"{prefix}.{part}.mean"], "std": tensors[f"{prefix}.{part}.std"]} for part in ("obs_normalizer", "goal_normalizer"))
 
     @staticmethod
     def _normalize(x, n):
@@ -129,11 +163,11 @@ def load(run_dir_or_checkpoint):
     """The policy of a run directory (its best checkpoint, else its latest) or of a checkpoint file."""
     path = Path(run_dir_or_checkpoint)
     if path.is_dir():
-        for name in ("checkpoint_best.mamic", "checkpoint_latest.mamic"):
+        for name in ("checkpoint_best.safetensors", "checkpoint_latest.safetensors", "checkpoint_best.mamic", "checkpoint_latest.mamic"):
             if (path / name).exists():
                 path = path / name
                 break
         else:
             raise FileNotFoundError(f"{run_dir_or_checkpoint}: the run directory holds no checkpoint")
-    meta, arrays = read_checkpoint(path)
-    return Policy(meta, arrays["actor"])
+    meta, tensors = read_checkpoint(path)
+    return Policy(meta, tensors)

@@ -21,16 +21,16 @@
 //! [`RecordError`] is shared with [`crate::demo_io`].
 
 use std::collections::BTreeMap;
-use std::fs::{self, File, OpenOptions};
+use std::fs::File;
 use std::io::{self, BufWriter};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{McapError, WriteOptions, Writer};
 use nalgebra::{Quaternion as NaQuaternion, UnitQuaternion, Vector3 as NaVector3};
 
-use crate::snapshot::{SceneSnapshot, ShapeInstance, ShapeKind};
+use mamic_sim::snapshot::{SceneSnapshot, ShapeInstance, ShapeKind};
+use mamic_util::atomic::PendingFile;
 
 /// Topic of the `foxglove.SceneUpdate` messages.
 pub const SCENE_TOPIC: &str = "/scene";
@@ -88,35 +88,36 @@ fn describe_mcap_error(error: &McapError) -> String {
 pub(crate) struct McapOutput {
     /// `None` only transiently, while `commit` or `drop` takes it apart.
     writer: Option<Writer<BufWriter<File>>>,
-    temp: PathBuf,
+    /// The temporary file (removed when dropped uncommitted).
+    pending: Option<PendingFile>,
     dest: PathBuf,
 }
-
-/// Makes temporary names unique among the recorders of one process.
-static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 
 impl McapOutput {
     /// Opens a fresh temporary file in `dest`'s directory (same file system, so the final
     /// rename is atomic) and starts an MCAP stream in it.
     pub(crate) fn create(dest: &Path) -> Result<Self, RecordError> {
-        let (temp, file) = create_temp_file(dest)?;
+        let (pending, file) = PendingFile::create(dest).map_err(|cause| RecordError::Io {
+            path: dest.to_path_buf(),
+            action: "create a temporary file beside it",
+            cause,
+        })?;
         let options = WriteOptions::new()
             // One recorder per env is common: don't spawn a zstd thread pool for each.
             .compression_threads(0);
-        match options.create(BufWriter::new(file)) {
-            Ok(writer) => Ok(Self {
-                writer: Some(writer),
-                temp,
-                dest: dest.to_path_buf(),
-            }),
-            Err(cause) => {
-                let _ = fs::remove_file(&temp);
-                Err(RecordError::McapWrite {
+        // On an error, `pending` drops and removes the temporary file.
+        let writer =
+            options
+                .create(BufWriter::new(file))
+                .map_err(|cause| RecordError::McapWrite {
                     path: dest.to_path_buf(),
                     cause,
-                })
-            }
-        }
+                })?;
+        Ok(Self {
+            writer: Some(writer),
+            pending: Some(pending),
+            dest: dest.to_path_buf(),
+        })
     }
 
     /// The final path, for error messages.
@@ -133,7 +134,7 @@ impl McapOutput {
     /// Wraps an MCAP error with the destination path.
     pub(crate) fn write_error(&self, cause: McapError) -> RecordError {
         RecordError::McapWrite {
-            path: self.dest.clone(),
+            path: self.dest().to_path_buf(),
             cause,
         }
     }
@@ -183,19 +184,15 @@ impl McapOutput {
             .into_inner()
             .into_inner()
             .map_err(|e| self.io_error("flush", e.into_error()))?;
-        // Without a sync, a crash soon after the rename could leave an empty file at `dest`.
-        file.sync_all().map_err(|e| self.io_error("sync", e))?;
-        drop(file);
-        fs::rename(&self.temp, &self.dest)
-            .map_err(|e| self.io_error("rename the finished file into place", e))?;
-        // The temporary path no longer exists: nothing for Drop to clean up.
-        self.temp = PathBuf::new();
-        Ok(())
+        let pending = self.pending.take().expect("commit runs once");
+        pending
+            .commit(file)
+            .map_err(|e| self.io_error("sync and rename the finished file into place", e))
     }
 
     fn io_error(&self, action: &'static str, cause: io::Error) -> RecordError {
         RecordError::Io {
-            path: self.dest.clone(),
+            path: self.dest().to_path_buf(),
             action,
             cause,
         }
@@ -206,41 +203,9 @@ impl Drop for McapOutput {
     fn drop(&mut self) {
         if let Some(writer) = self.writer.take() {
             // `into_inner` skips the summary that `Writer`'s own Drop would write: the file
-            // is about to be deleted anyway. Dropping the file closes it before removal.
+            // is about to be deleted anyway. Dropping the file closes it before `pending`
+            // (dropped after this) removes it.
             drop(writer.into_inner());
-        }
-        if !self.temp.as_os_str().is_empty() {
-            let _ = fs::remove_file(&self.temp);
-        }
-    }
-}
-
-/// Creates `.<name>.<pid>.<n>.tmp` beside `dest`, never reusing an existing file.
-fn create_temp_file(dest: &Path) -> Result<(PathBuf, File), RecordError> {
-    let io_error = |action, cause| RecordError::Io {
-        path: dest.to_path_buf(),
-        action,
-        cause,
-    };
-    let Some(name) = dest.file_name() else {
-        return Err(io_error(
-            "create a file there",
-            io::Error::new(io::ErrorKind::InvalidInput, "the path has no file name"),
-        ));
-    };
-    let dir = crate::atomic::directory_of(dest);
-    loop {
-        let n = TEMP_COUNTER.fetch_add(1, Ordering::Relaxed);
-        let temp = dir.join(format!(
-            ".{}.{}.{n}.tmp",
-            name.to_string_lossy(),
-            std::process::id()
-        ));
-        match OpenOptions::new().write(true).create_new(true).open(&temp) {
-            Ok(file) => return Ok((temp, file)),
-            // A leftover from a crashed process with our pid: try the next number.
-            Err(e) if e.kind() == io::ErrorKind::AlreadyExists => continue,
-            Err(e) => return Err(io_error("create a temporary file beside it", e)),
         }
     }
 }
@@ -262,14 +227,15 @@ pub(crate) fn seconds_to_ns(seconds: f64) -> Option<u64> {
 ///
 /// ```no_run
 /// # use std::path::Path;
-/// # use mamic_sim::{record::EpisodeRecorder, snapshot::SceneSnapshot};
+/// # use mamic_io::record::EpisodeRecorder;
+/// # use mamic_sim::snapshot::SceneSnapshot;
 /// # fn frames() -> Vec<SceneSnapshot> { vec![] }
 /// let mut recorder = EpisodeRecorder::create_with_metadata(Path::new("push.mcap"), &[("scene", "push")])?;
 /// for snapshot in frames() {
 ///     recorder.write_frame(&snapshot)?;
 /// }
 /// recorder.finish()?; // without this, nothing appears at push.mcap
-/// # Ok::<(), mamic_sim::record::RecordError>(())
+/// # Ok::<(), mamic_io::record::RecordError>(())
 /// ```
 pub struct EpisodeRecorder {
     out: McapOutput,
@@ -495,20 +461,7 @@ mod frame {
     }
 
     fn check_finite(shape: &ShapeInstance) -> Result<(), String> {
-        let dimensions: Vec<f32> = match shape.kind {
-            ShapeKind::Box { half_extents } => half_extents.to_vec(),
-            ShapeKind::Cylinder {
-                radius,
-                half_height,
-            }
-            | ShapeKind::Capsule {
-                radius,
-                half_height,
-            } => {
-                vec![radius, half_height]
-            }
-            ShapeKind::Sphere { radius } => vec![radius],
-        };
+        let dimensions: Vec<f32> = shape.kind.lengths().iter().map(|&(_, v)| v).collect();
         let fields: [(&str, &[f32]); 4] = [
             ("position", &shape.position),
             ("rotation", &shape.rotation),
@@ -1237,6 +1190,7 @@ mod schema {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+    use std::fs;
     use std::sync::Arc;
 
     /// A fresh, empty directory for one test, removed when dropped. Per process, so that

@@ -2,7 +2,7 @@
 //! Foxglove output without running the simulator:
 //!
 //! ```text
-//! cargo run -q -p mamic-sim --example record_sample -- [OUT]   # default target/mcap-check/episode.mcap
+//! cargo run -q -p mamic-io --example record_sample -- [OUT]   # default target/mcap-check/episode.mcap
 //! ```
 //!
 //! `tests/python/test_mcap_foxglove.py` runs this and reads the file with the official
@@ -11,7 +11,7 @@
 use std::f32::consts::FRAC_PI_2;
 use std::path::PathBuf;
 
-use mamic_sim::record::EpisodeRecorder;
+use mamic_io::record::EpisodeRecorder;
 use mamic_sim::snapshot::{SceneSnapshot, ShapeInstance, ShapeKind};
 
 const FRAMES: usize = 25;

@@ -12,8 +12,19 @@
 //! Every product here runs on one thread (`Parallelism::None`): the update's two halves
 //! already run on a thread each, and one thread per product keeps results independent of
 //! how many threads exist.
-use crate::config::CpuMatmul;
+use serde::{Deserialize, Serialize};
 use tch::{Device, Kind, Tensor};
+
+/// Which library computes the float32 products on the CPU (mamic-core's
+/// `ddpg.cpu_matmul`): libtorch's BLAS, the `gemm` crate, or whichever
+/// [`gemm_crate_is_faster_here`] says (resolved by [`use_gemm_crate`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CpuMatmul {
+    Auto,
+    Libtorch,
+    Gemm,
+}
 
 /// Whether this CPU runs the `gemm` crate's fast kernels (x86-64 with AVX2 and FMA).
 pub fn gemm_crate_runs_here() -> bool {

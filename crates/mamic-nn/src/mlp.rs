@@ -8,10 +8,12 @@
 //! much as a third of a DDPG update at these sizes, and by hand a pass computes only
 //! what is asked for, e.g. the critic's input gradient without its weight gradients
 //! for the actor's step. Weights are Xavier-uniform (as the baselines'
-//! `tf.contrib.layers.xavier_initializer`), biases zero, drawn from our own generator so
-//! that a seed means the same network whatever libtorch's generator does.
+//! `tf.contrib.layers.xavier_initializer`), biases zero, drawn from our own random number generator so
+//! that a seed means the same network whatever libtorch's random numbers do.
+use crate::checkpoint::{Array, Checkpoint, CheckpointError};
 use crate::cpu_gemm;
-use mamic_sim::rng::Rng;
+use mamic_util::rng::Rng;
+use std::path::Path;
 use tch::{Device, Kind, Tensor};
 
 pub struct Mlp {
@@ -218,6 +220,56 @@ impl Mlp {
     /// Overwrites the parameters from plain numbers; false if the length differs.
     pub fn load(&mut self, values: &[f32]) -> bool {
         load_into(&mut self.params, values)
+    }
+
+    /// Saves the network as `{prefix}.{i}.weight` [out, in] and `{prefix}.{i}.bias`
+    /// [out] per layer i (the layout any reader expects).
+    pub fn save_into(&self, checkpoint: &mut Checkpoint, prefix: &str) {
+        let values = self.to_vec();
+        let mut offset = 0;
+        for (i, &(n_in, n_out)) in self.layers.iter().enumerate() {
+            let (n_in, n_out) = (n_in as usize, n_out as usize);
+            let weight = values[offset..offset + n_in * n_out].to_vec();
+            offset += n_in * n_out;
+            let bias = values[offset..offset + n_out].to_vec();
+            offset += n_out;
+            checkpoint.put(
+                &format!("{prefix}.{i}.weight"),
+                &[n_out, n_in],
+                Array::F32(weight),
+            );
+            checkpoint.put(&format!("{prefix}.{i}.bias"), &[n_out], Array::F32(bias));
+        }
+    }
+
+    /// Loads what `save_into` saved; the layers' shapes must be this network's.
+    pub fn load_from(
+        &mut self,
+        checkpoint: &Checkpoint,
+        prefix: &str,
+        path: &Path,
+    ) -> Result<(), CheckpointError> {
+        let mut values = Vec::with_capacity(self.parameter_count() as usize);
+        for (i, &(n_in, n_out)) in self.layers.iter().enumerate() {
+            for (part, shape) in [
+                ("weight", vec![n_out as usize, n_in as usize]),
+                ("bias", vec![n_out as usize]),
+            ] {
+                let name = format!("{prefix}.{i}.{part}");
+                let found = checkpoint.tensor(&name).map(|t| t.shape.clone());
+                if found.as_ref() != Some(&shape) {
+                    return Err(CheckpointError {
+                        path: path.into(),
+                        message: format!(
+                            "tensor `{name}` has shape {found:?}; this network needs {shape:?} (does the config match the file?)"
+                        ),
+                    });
+                }
+                values.extend_from_slice(checkpoint.f32(path, &name)?);
+            }
+        }
+        assert!(self.load(&values), "the shapes were checked");
+        Ok(())
     }
 }
 

@@ -28,7 +28,7 @@ use serde::Serialize;
 use serde_json::{json, Map, Value};
 
 use crate::record::{McapOutput, RecordError, JSON_ENCODING};
-use crate::trajectory::Trajectory;
+use mamic_sim::trajectory::Trajectory;
 
 /// Topic of the per-step messages.
 pub const DEMO_TOPIC: &str = "/demo/step";
@@ -437,7 +437,7 @@ mod tests {
     use super::*;
     use crate::record::tests::TestDir;
     use crate::record::EpisodeRecorder;
-    use crate::snapshot::SceneSnapshot;
+    use mamic_sim::snapshot::SceneSnapshot;
 
     /// A demo of `steps` steps whose numbers are awkward for text round trips.
     fn demo(scene: &str, seed: u64, steps: usize) -> Trajectory {

@@ -1,4 +1,4 @@
-//! A small, fully specified random generator, so that a seed means the same episode
+//! A small, fully specified random number generator, so that a seed means the same episode
 //! on every machine and in every version of our dependencies.
 //! xoshiro256++ seeded through SplitMix64 (Blackman and Vigna).
 
@@ -7,7 +7,7 @@ pub struct Rng {
     s: [u64; 4],
 }
 
-/// SplitMix64: one step of the seeding generator, also handy to derive child seeds.
+/// SplitMix64: one step of the seeding sequence, also handy to derive child seeds.
 pub fn splitmix64(state: &mut u64) -> u64 {
     *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
     let mut z = *state;
@@ -35,12 +35,12 @@ impl Rng {
         Rng { s }
     }
 
-    /// The generator's whole state, for checkpoints.
+    /// The whole state, for checkpoints.
     pub fn state(&self) -> [u64; 4] {
         self.s
     }
 
-    /// A generator continuing from a saved `state()`.
+    /// A random number generator continuing from a saved `state()`.
     pub fn from_state(s: [u64; 4]) -> Self {
         Rng { s }
     }

@@ -1,7 +1,9 @@
 //! Adam on one flat parameter tensor, with its state kept where checkpoints can reach it
 //! (tch's optimiser hides its moments). The update is TensorFlow's formulation, as the
 //! baselines' MpiAdam: lr_t = lr sqrt(1 - b2^t) / (1 - b1^t), p -= lr_t m / (sqrt(v) + eps).
-use crate::nets::{load_into, tensor_to_vec};
+use crate::checkpoint::{Array, Checkpoint, CheckpointError};
+use crate::mlp::{load_into, tensor_to_vec};
+use std::path::Path;
 use tch::{Device, Kind, Tensor};
 
 /// Below this a moment is set to zero (f32's smallest normal number is 1.2e-38).
@@ -135,6 +137,43 @@ impl Adam {
     pub fn restore(&mut self, steps: u64, m: &[f32], v: &[f32]) -> bool {
         self.steps = steps;
         load_into(&mut self.m, m) && load_into(&mut self.v, v)
+    }
+
+    /// Saves the moments as `{prefix}.m` and `{prefix}.v` (flat, in the parameters'
+    /// order) and the step count as the metadata `{prefix}`.
+    pub fn save_into(&self, checkpoint: &mut Checkpoint, prefix: &str) {
+        let (steps, m, v) = self.state();
+        checkpoint.put_flat(&format!("{prefix}.m"), Array::F32(m));
+        checkpoint.put_flat(&format!("{prefix}.v"), Array::F32(v));
+        checkpoint.put_meta(prefix, serde_json::json!({ "steps": steps, "lr": self.lr }));
+    }
+
+    /// Loads what `save_into` saved (the learning rate stays this optimiser's).
+    pub fn load_from(
+        &mut self,
+        checkpoint: &Checkpoint,
+        prefix: &str,
+        path: &Path,
+    ) -> Result<(), CheckpointError> {
+        #[derive(serde::Deserialize)]
+        struct Meta {
+            steps: u64,
+        }
+        let meta: Meta = checkpoint.meta(path, prefix)?;
+        let m = checkpoint.f32(path, &format!("{prefix}.m"))?;
+        let v = checkpoint.f32(path, &format!("{prefix}.v"))?;
+        if !self.restore(meta.steps, m, v) {
+            return Err(CheckpointError {
+                path: path.into(),
+                message: format!(
+                    "`{prefix}` moments have {} and {} values; the network has {}",
+                    m.len(),
+                    v.len(),
+                    self.m.numel()
+                ),
+            });
+        }
+        Ok(())
     }
 }
 

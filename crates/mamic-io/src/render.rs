@@ -40,7 +40,7 @@ use std::ops::{Add, Mul, Neg, Sub};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use crate::snapshot::{SceneSnapshot, ShapeInstance, ShapeKind};
+use mamic_sim::snapshot::{SceneSnapshot, ShapeInstance, ShapeKind};
 
 // =====================================================================================
 // Public API
@@ -1666,7 +1666,7 @@ fn write_atomically(
     write: impl FnOnce(&mut BufWriter<File>) -> Result<(), RenderError>,
 ) -> Result<(), RenderError> {
     let mut failure = None;
-    let result = crate::atomic::write_atomically(path, |out| {
+    let result = mamic_util::atomic::write_atomically(path, |out| {
         write(out).map_err(|e| {
             failure = Some(e);
             std::io::Error::other("rendering failed")
@@ -2266,7 +2266,7 @@ mod tests {
 
     /// Writes the sample scene to /tmp/render_check.png (and a short GIF beside it) and prints
     /// the time per frame. Run with
-    /// `cargo test -p mamic-sim --release render_check -- --ignored --nocapture`.
+    /// `cargo test -p mamic-io --release render_check -- --ignored --nocapture`.
     #[test]
     #[ignore = "writes /tmp/render_check.png for a person to look at"]
     fn render_check_picture() {
