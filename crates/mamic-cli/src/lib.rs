@@ -1,4 +1,8 @@
 //! The `mamic` command line, as a library so that end-to-end tests can drive it in-process.
+//!
+//! A front end: it parses arguments, shows progress and prints results, and calls
+//! mamic-core (train, eval, bench learner), mamic-sim (scenes, experts, bench sim) and
+//! mamic-io (render, record, demo). It holds no learning or physics logic of its own.
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};

@@ -162,22 +162,19 @@ impl Ddpg {
     /// the normalisers (`{prefix}.actor.0.weight`, `{prefix}.obs_normalizer.mean`, ...),
     /// and with `training_state` also the target networks and both Adams' moments.
     pub fn save_into(&self, checkpoint: &mut Checkpoint, prefix: &str, training_state: bool) {
-        self.actor.save_into(checkpoint, &format!("{prefix}.actor"));
-        self.critic
-            .save_into(checkpoint, &format!("{prefix}.critic"));
+        let name = |part: &str| format!("{prefix}.{part}");
+        for (part, net) in self.networks(training_state) {
+            net.save_into(checkpoint, &name(part));
+        }
         self.obs_normalizer
-            .save_into(checkpoint, &format!("{prefix}.obs_normalizer"));
+            .save_into(checkpoint, &name("obs_normalizer"));
         self.goal_normalizer
-            .save_into(checkpoint, &format!("{prefix}.goal_normalizer"));
+            .save_into(checkpoint, &name("goal_normalizer"));
         if training_state {
-            self.actor_target
-                .save_into(checkpoint, &format!("{prefix}.actor_target"));
-            self.critic_target
-                .save_into(checkpoint, &format!("{prefix}.critic_target"));
             self.actor_optimizer
-                .save_into(checkpoint, &format!("{prefix}.actor_adam"));
+                .save_into(checkpoint, &name("actor_adam"));
             self.critic_optimizer
-                .save_into(checkpoint, &format!("{prefix}.critic_adam"));
+                .save_into(checkpoint, &name("critic_adam"));
         }
     }
 
@@ -189,33 +186,43 @@ impl Ddpg {
         path: &Path,
         training_state: bool,
     ) -> std::result::Result<(), CheckpointError> {
-        self.actor
-            .load_from(checkpoint, &format!("{prefix}.actor"), path)?;
-        self.critic
-            .load_from(checkpoint, &format!("{prefix}.critic"), path)?;
-        self.obs_normalizer = Normalizer::load_from(
-            checkpoint,
-            &format!("{prefix}.obs_normalizer"),
-            self.obs_size,
-            path,
-        )?;
-        self.goal_normalizer = Normalizer::load_from(
-            checkpoint,
-            &format!("{prefix}.goal_normalizer"),
-            GOAL_SIZE,
-            path,
-        )?;
+        let name = |part: &str| format!("{prefix}.{part}");
+        for (part, net) in self.networks_mut(training_state) {
+            net.load_from(checkpoint, &name(part), path)?;
+        }
+        let (obs, goals) = (name("obs_normalizer"), name("goal_normalizer"));
+        self.obs_normalizer = Normalizer::load_from(checkpoint, &obs, self.obs_size, path)?;
+        self.goal_normalizer = Normalizer::load_from(checkpoint, &goals, GOAL_SIZE, path)?;
         if training_state {
-            self.actor_target
-                .load_from(checkpoint, &format!("{prefix}.actor_target"), path)?;
-            self.critic_target
-                .load_from(checkpoint, &format!("{prefix}.critic_target"), path)?;
             self.actor_optimizer
-                .load_from(checkpoint, &format!("{prefix}.actor_adam"), path)?;
+                .load_from(checkpoint, &name("actor_adam"), path)?;
             self.critic_optimizer
-                .load_from(checkpoint, &format!("{prefix}.critic_adam"), path)?;
+                .load_from(checkpoint, &name("critic_adam"), path)?;
         }
         Ok(())
+    }
+
+    /// The networks by checkpoint name: the policy's two, and the targets with them.
+    fn networks(&self, with_targets: bool) -> Vec<(&'static str, &Mlp)> {
+        let mut nets = vec![("actor", &self.actor), ("critic", &self.critic)];
+        if with_targets {
+            nets.extend([
+                ("actor_target", &self.actor_target),
+                ("critic_target", &self.critic_target),
+            ]);
+        }
+        nets
+    }
+
+    fn networks_mut(&mut self, with_targets: bool) -> Vec<(&'static str, &mut Mlp)> {
+        let mut nets = vec![("actor", &mut self.actor), ("critic", &mut self.critic)];
+        if with_targets {
+            nets.extend([
+                ("actor_target", &mut self.actor_target),
+                ("critic_target", &mut self.critic_target),
+            ]);
+        }
+        nets
     }
 
     pub fn obs_size(&self) -> usize {

@@ -1,6 +1,12 @@
-//! mamic-core: the learner. DDPG + Hindsight Experience Replay on tch (libtorch), with
+//! mamic-core: the learner. DDPG + Hindsight Experience Replay on tch (libtorch): the
+//! config tree and the per-scene presets, replay, relabelling and batches, the agent,
+//! rollouts, evaluation, the trainer, checkpoints, metrics and run directories, with
 //! the two plug-in points the curricula use: `goals::BehaviourGoals` (who picks each
 //! episode's goal) and `relabel::GoalRelabeler` (how a batch's goals are relabelled).
+//!
+//! It builds on mamic-sim (the world), mamic-nn (networks, optimiser, checkpoint files)
+//! and mamic-util. It must not depend on the front ends (CLI, Python) or on mamic-io;
+//! the curriculum crates must not depend on it.
 pub mod batch;
 pub mod bench;
 pub mod config;
@@ -19,4 +25,7 @@ pub mod trainer;
 
 pub use config::{Algo, TrainConfig};
 pub use error::{CoreError, Result};
-pub use trainer::Trainer;
+pub use evaluate::{evaluate, Evaluation};
+pub use presets::preset;
+pub use run::RunDir;
+pub use trainer::{CheckpointKind, Trainer};

@@ -8,6 +8,7 @@ pub struct Rng {
 }
 
 /// SplitMix64: one step of the seeding sequence, also handy to derive child seeds.
+#[inline]
 pub fn splitmix64(state: &mut u64) -> u64 {
     *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
     let mut z = *state;
@@ -23,6 +24,9 @@ pub fn derive_seed(seed: u64, index: u64) -> u64 {
     splitmix64(&mut state)
 }
 
+// The small methods are `#[inline]`: they are called per sample from other crates
+// (replay sampling, exploration noise, resets), and a function without it is not inlined
+// across a crate boundary.
 impl Rng {
     pub fn new(seed: u64) -> Self {
         let mut state = seed;
@@ -45,6 +49,7 @@ impl Rng {
         Rng { s }
     }
 
+    #[inline]
     pub fn next_u64(&mut self) -> u64 {
         let s = &mut self.s;
         let result = s[0].wrapping_add(s[3]).rotate_left(23).wrapping_add(s[0]);
@@ -59,21 +64,25 @@ impl Rng {
     }
 
     /// Uniform in [0, 1) with 53 random bits.
+    #[inline]
     pub fn unit(&mut self) -> f64 {
         (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
     }
 
     /// Uniform in [lo, hi).
+    #[inline]
     pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
         lo + (hi - lo) * self.unit()
     }
 
     /// Uniform integer in [0, n) (n > 0), by Lemire's multiply-shift (bias < n / 2^64).
+    #[inline]
     pub fn below(&mut self, n: usize) -> usize {
         ((self.next_u64() as u128 * n as u128) >> 64) as usize
     }
 
     /// Standard normal (Box-Muller; one value per call, simple and deterministic).
+    #[inline]
     pub fn normal(&mut self) -> f64 {
         let u1 = 1.0 - self.unit();
         let u2 = self.unit();
