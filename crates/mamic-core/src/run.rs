@@ -81,15 +81,19 @@ pub fn train<E: GoalEnv>(
     dir.write_metrics(&trainer.progress().metrics, &title)?;
     while !trainer.is_finished() {
         let row = trainer.train_epoch(&mut |report| on_event(RunEvent::Cycle(report)))?;
-        // The checkpoint first: metrics never describe an epoch the checkpoint lacks.
-        trainer
-            .checkpoint(CheckpointKind::Latest)
-            .save(&dir.file(LATEST_CHECKPOINT))?;
+        // The best-so-far first, so that the latest checkpoint records it: a run killed
+        // right after a new best resumes knowing it (tests/resume_keeps_the_best.rs).
+        // Then the best checkpoint, then the latest: killed between the two, the run
+        // resumes before this epoch and redoes it, bit for bit, writing the same best.
+        // The metrics last: they never describe an epoch the latest checkpoint lacks.
         if trainer.note_best() {
             trainer
                 .checkpoint(CheckpointKind::Best)
                 .save(&dir.file(BEST_CHECKPOINT))?;
         }
+        trainer
+            .checkpoint(CheckpointKind::Latest)
+            .save(&dir.file(LATEST_CHECKPOINT))?;
         dir.write_metrics(&trainer.progress().metrics, &title)?;
         on_event(RunEvent::Epoch(&row));
     }
