@@ -260,6 +260,19 @@ pub fn eval(args: EvalArgs) -> Result<()> {
         &mut Rng::new(args.seed),
         want_frames.then_some(&mut take_frames as &mut dyn FnMut(&VecEnv<FetchEnv>)),
     )?;
+    if let Some(out) = &args.record {
+        write_recording(out, &frames, &config)?;
+    }
+    if let Some(out) = &args.render {
+        mamic_io::render::write_gif(
+            out,
+            &frames,
+            &mamic_io::render::RenderOptions::default(),
+            40,
+        )?;
+        println!("wrote {}", out.display());
+    }
+    // The summary last: with --json it is the last line of the output.
     if args.json {
         let summary = serde_json::json!({
             "checkpoint": path.display().to_string(),
@@ -281,18 +294,6 @@ pub fn eval(args: EvalArgs) -> Result<()> {
             result.episodes,
             args.seed
         );
-    }
-    if let Some(out) = &args.record {
-        write_recording(out, &frames, &config)?;
-    }
-    if let Some(out) = &args.render {
-        mamic_io::render::write_gif(
-            out,
-            &frames,
-            &mamic_io::render::RenderOptions::default(),
-            40,
-        )?;
-        println!("wrote {}", out.display());
     }
     Ok(())
 }
