@@ -140,10 +140,6 @@ impl Checkpoint {
         self.meta.insert(component.to_string(), value);
     }
 
-    pub fn tensor_names(&self) -> impl Iterator<Item = &str> {
-        self.tensors.keys().map(String::as_str)
-    }
-
     /// The file's bytes.
     pub fn to_bytes(&self) -> Vec<u8> {
         let mut metadata: HashMap<String, String> = self
@@ -306,11 +302,6 @@ impl Checkpoint {
             .get(component)
             .ok_or_else(|| bad(format!("no metadata `{component}`")))?;
         T::deserialize(value).map_err(|e| bad(format!("metadata `{component}`: {e}")))
-    }
-
-    /// Whether a component's metadata is present.
-    pub fn has_meta(&self, component: &str) -> bool {
-        self.meta.contains_key(component)
     }
 }
 

@@ -61,11 +61,6 @@ impl PendingFile {
         }
     }
 
-    /// The destination.
-    pub fn dest(&self) -> &Path {
-        &self.dest
-    }
-
     /// Syncs `file` (the one `create` opened, fully written) and renames it over the
     /// destination. Without the sync, a crash soon after the rename could leave an empty
     /// file at the destination.
