@@ -1,14 +1,18 @@
 """Checks an episode recording with the official Python `mcap` package, the way Foxglove reads it.
 
+Messages are protobuf (the Foxglove SDK's well-known schemas, carried in the file as
+FileDescriptorSets); they are decoded with the official `mcap-protobuf-support` decoder from
+the schemas in the file alone, and turned into dicts with protobuf's own json_format.
+
 The recording comes from the environment variable MAMIC_RECORDING (a path to an .mcap file
-written by `mamic_sim::record::EpisodeRecorder`). When it is unset, the test produces one with
+written by `mamic_io::record::EpisodeRecorder`). When it is unset, the test produces one with
 
     cargo run -q -p mamic-io --example record_sample -- <tmp>/episode.mcap
 
 and skips only if cargo is not available either.
 
 Run from the repository root:  python -m pytest tests/python/test_mcap_foxglove.py
-Needs: pip install mcap pytest  (and optionally jsonschema, for the schema validation test).
+Needs: pip install mcap mcap-protobuf-support pytest
 """
 
 import json
@@ -21,13 +25,16 @@ from pathlib import Path
 from typing import NamedTuple
 
 import pytest
+from google.protobuf.json_format import MessageToDict
 from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SCHEMAS = {"/scene": "foxglove.SceneUpdate", "/tf": "foxglove.FrameTransforms"}
 PRIMITIVE_KINDS = ("cubes", "spheres", "cylinders")
+# `lifetime` is left unset (a message field: absent means zero, "until replaced").
 ENTITY_FIELDS = (
-    "timestamp", "frame_id", "id", "lifetime", "frame_locked", "metadata", "arrows",
+    "timestamp", "frame_id", "id", "frame_locked", "metadata", "arrows",
     "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models",
 )
 
@@ -76,16 +83,22 @@ def summary(recording):
     return found
 
 
+def as_dict(message) -> dict:
+    """All fields, defaults included (protobuf leaves zeros and empty lists off the wire)."""
+    return MessageToDict(message, preserving_proto_field_name=True, always_print_fields_with_no_presence=True)
+
+
 @pytest.fixture(scope="module")
 def messages(recording) -> list:
     """All /scene and /tf messages, decoded, in file order."""
     decoded = []
     with open(recording.path, "rb") as f:
-        reader = make_reader(f)
-        for schema, channel, message in reader.iter_messages(topics=list(SCHEMAS), log_time_order=False):
-            assert channel.message_encoding == "json", channel.topic
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for schema, channel, message, proto in reader.iter_decoded_messages(topics=list(SCHEMAS), log_time_order=False):
+            assert channel.message_encoding == "protobuf", channel.topic
             assert schema is not None and schema.name == SCHEMAS[channel.topic], channel.topic
-            decoded.append(Decoded(channel.topic, message.log_time, message.publish_time, json.loads(message.data)))
+            assert proto.DESCRIPTOR.full_name == SCHEMAS[channel.topic]
+            decoded.append(Decoded(channel.topic, message.log_time, message.publish_time, as_dict(proto)))
     return decoded
 
 
@@ -94,20 +107,28 @@ def by_topic(messages, topic):
 
 
 def time_ns(stamp):
-    return stamp["sec"] * 1_000_000_000 + stamp["nsec"]
+    """A google.protobuf.Timestamp as json_format writes it (RFC 3339), in nanoseconds."""
+    from google.protobuf.timestamp_pb2 import Timestamp
+
+    parsed = Timestamp()
+    parsed.FromJsonString(stamp)
+    return parsed.ToNanoseconds()
 
 
-def test_channels_use_foxglove_jsonschemas(summary):
+def test_channels_use_foxglove_protobuf_schemas(summary):
     schemas = {s.name: s for s in summary.schemas.values()}
     for topic, name in SCHEMAS.items():
         assert name in schemas, f"no {name} schema; found {sorted(schemas)}"
         schema = schemas[name]
-        assert schema.encoding == "jsonschema"
-        parsed = json.loads(schema.data)
-        assert parsed["title"] == name and parsed["type"] == "object"
+        assert schema.encoding == "protobuf"
+        from google.protobuf.descriptor_pb2 import FileDescriptorSet
+
+        files = FileDescriptorSet.FromString(schema.data).file
+        declared = {f"{f.package}.{m.name}" for f in files for m in f.message_type}
+        assert name in declared, f"{name} is not declared by its own schema: {sorted(declared)}"
         channels = [c for c in summary.channels.values() if c.topic == topic]
         assert len(channels) == 1, f"expected one {topic} channel, found {len(channels)}"
-        assert channels[0].message_encoding == "json"
+        assert channels[0].message_encoding == "protobuf"
         assert summary.schemas[channels[0].schema_id].name == name
 
 
@@ -191,12 +212,3 @@ def test_sample_recording_content(recording, messages):
     with open(recording.path, "rb") as f:
         metadata = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
     assert metadata.get("episode", {}).get("scene") == "push", metadata
-
-
-def test_messages_validate_against_their_schemas(recording, summary):
-    jsonschema = pytest.importorskip("jsonschema", reason="pip install jsonschema to validate messages")
-    with open(recording.path, "rb") as f:
-        for schema, channel, message in make_reader(f).iter_messages(topics=list(SCHEMAS)):
-            validator = jsonschema.Draft202012Validator(json.loads(schema.data))
-            errors = sorted(validator.iter_errors(json.loads(message.data)), key=lambda e: list(e.path))
-            assert not errors, f"{channel.topic} at {message.log_time}: {errors[0].message} at {list(errors[0].path)}"

@@ -16,6 +16,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 mod bench;
+mod live;
 mod train;
 
 #[derive(Parser)]
@@ -50,16 +51,25 @@ enum Command {
     /// Draw a frame (.png) or an animated episode (.gif), headless.
     Render {
         #[command(flatten)]
-        episode: EpisodeArgs,
+        episode: EpisodeChoice,
+        /// Output file: .png for the first frame, .gif for the whole episode.
+        #[arg(short, long)]
+        out: PathBuf,
         #[arg(long, default_value_t = 640)]
         width: u32,
         #[arg(long, default_value_t = 480)]
         height: u32,
     },
-    /// Record an episode for Foxglove's 3-D panel (MCAP, foxglove.SceneUpdate + FrameTransforms).
+    /// Record an episode for Foxglove's 3-D panel (MCAP, foxglove.SceneUpdate + FrameTransforms),
+    /// or show it live (--live), or both.
     Record {
         #[command(flatten)]
-        episode: EpisodeArgs,
+        episode: EpisodeChoice,
+        /// Output file (.mcap).
+        #[arg(short, long, required_unless_present = "live")]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        live: live::LiveArgs,
     },
     /// Train a policy (DDPG + HER by default) and write a run directory.
     Train(train::TrainArgs),
@@ -111,9 +121,9 @@ struct SceneArgs {
     air_goals: String,
 }
 
-/// One episode of a scene, acted by the expert or at random, written to a file.
+/// One episode of a scene, acted by the expert or at random.
 #[derive(Args, Clone)]
-struct EpisodeArgs {
+struct EpisodeChoice {
     #[command(flatten)]
     scene: SceneArgs,
     #[arg(long, default_value_t = 0)]
@@ -121,9 +131,6 @@ struct EpisodeArgs {
     /// Act with the scripted expert (default: random actions).
     #[arg(long)]
     expert: bool,
-    /// Output file (render: .png for the first frame, .gif for the whole episode; record: .mcap).
-    #[arg(short, long)]
-    out: PathBuf,
 }
 
 impl SceneArgs {
@@ -163,6 +170,7 @@ pub fn run(cli: Cli) -> Result<()> {
         } => demo(&scene.config()?, episodes, seed, &out),
         Command::Render {
             episode: e,
+            out,
             width,
             height,
         } => {
@@ -171,9 +179,13 @@ pub fn run(cli: Cli) -> Result<()> {
                 height,
                 ..RenderOptions::default()
             };
-            render(&e.scene.config()?, e.seed, e.expert, &e.out, &options)
+            render(&e.scene.config()?, e.seed, e.expert, &out, &options)
         }
-        Command::Record { episode: e } => record(&e.scene.config()?, e.seed, e.expert, &e.out),
+        Command::Record {
+            episode: e,
+            out,
+            live,
+        } => record(&e.scene.config()?, e.seed, e.expert, out.as_deref(), &live),
         Command::Bench {
             what:
                 BenchWhat::Sim {
@@ -297,19 +309,45 @@ fn render(
     Ok(())
 }
 
-fn record(config: &SceneConfig, seed: u64, use_expert: bool, out: &Path) -> Result<()> {
+fn record(
+    config: &SceneConfig,
+    seed: u64,
+    use_expert: bool,
+    out: Option<&Path>,
+    live: &live::LiveArgs,
+) -> Result<()> {
+    if let Some(out) = out {
+        check_output_directory("-o", out)?;
+    }
+    // Before the episode: a port in use fails at once.
+    let view = live.start()?;
     let (frames, success) = episode_frames(config, seed, use_expert)?;
-    let (label, seed_text) = (config.label(), seed.to_string());
-    write_frames_mcap(
-        out,
-        &frames,
-        &[("scene", label.as_str()), ("seed", seed_text.as_str())],
-    )?;
-    println!(
-        "wrote {} ({} frames, success at the last step: {success})",
-        out.display(),
-        frames.len()
-    );
+    if let Some(out) = out {
+        let (label, seed_text) = (config.label(), seed.to_string());
+        write_frames_mcap(
+            out,
+            &frames,
+            &[("scene", label.as_str()), ("seed", seed_text.as_str())],
+        )?;
+        println!(
+            "wrote {} ({} frames, success at the last step: {success})",
+            out.display(),
+            frames.len()
+        );
+    }
+    if let Some(view) = &view {
+        live::play(view, &frames);
+    }
+    live::stop(view);
+    Ok(())
+}
+
+/// Refuses an output whose directory does not exist, before any work is done.
+pub(crate) fn check_output_directory(flag: &str, out: &Path) -> Result<()> {
+    let dir = mamic_util::atomic::directory_of(out);
+    if !dir.is_dir() {
+        bail!("{flag} {}: no directory {}", out.display(), dir.display());
+    }
     Ok(())
 }
 

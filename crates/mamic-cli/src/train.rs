@@ -12,6 +12,7 @@ use mamic_sim::FetchEnv;
 use mamic_util::rng::derive_seed;
 use mamic_util::rng::Rng;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 #[derive(Args)]
 pub struct TrainArgs {
@@ -44,7 +45,9 @@ pub struct TrainArgs {
     /// Continue the run in this directory from its latest checkpoint, with its own config
     /// (to the epoch count it was started with).
     #[arg(long, conflicts_with_all = ["scene", "algo", "epochs", "seed", "workers", "config", "set", "out", "device"])]
-    resume: Option<PathBuf>,
+    resume: Option<PathBuf>,    /// Show the training rollouts (the first worker's episodes) live in Foxglove.
+    #[command(flatten)]
+    live: crate::live::LiveArgs,
 }
 
 fn resolve_config(args: &TrainArgs) -> Result<TrainConfig> {
@@ -97,6 +100,8 @@ fn progress_bar(epochs: usize, done: usize) -> ProgressBar {
 }
 
 pub fn train(args: TrainArgs) -> Result<()> {
+    // First: a port in use fails before a run directory exists.
+    let view = args.live.start()?;
     let (mut trainer, dir) = match &args.resume {
         Some(dir) => {
             let (config, ck, path) = run::open_for_resume(dir)?;
@@ -145,6 +150,16 @@ pub fn train(args: TrainArgs) -> Result<()> {
         config.schedule.cycles_per_epoch,
         dir.path.display()
     );
+    if let Some(view) = &view {
+        let view = Arc::clone(view);
+        let mut warned = false;
+        trainer.set_rollout_observer(Some(Box::new(move |envs: &VecEnv<FetchEnv>| {
+            // The snapshot only when someone watches: an unwatched view costs this check.
+            if view.is_watched() {
+                crate::live::show(&view, &envs.envs()[0].snapshot(), &mut warned);
+            }
+        })));
+    }
     let bar = progress_bar(config.schedule.epochs, trainer.progress().epochs_done);
     let mut last_success = trainer.progress().metrics.last().map(|r| r.test_success);
     let result = run::train(&mut trainer, &dir, &mut |event| match event {
@@ -177,6 +192,8 @@ pub fn train(args: TrainArgs) -> Result<()> {
         }
     });
     bar.finish_and_clear();
+    trainer.set_rollout_observer(None);
+    crate::live::stop(view);
     result?;
     let p = trainer.progress();
     println!(
@@ -227,10 +244,7 @@ pub fn eval(args: EvalArgs) -> Result<()> {
     // Before the episodes run: an output that cannot be written fails at once.
     for (flag, out) in [("--record", &args.record), ("--render", &args.render)] {
         if let Some(out) = out {
-            let dir = mamic_util::atomic::directory_of(out);
-            if !dir.is_dir() {
-                bail!("{flag} {}: no directory {}", out.display(), dir.display());
-            }
+            crate::check_output_directory(flag, out)?;
         }
     }
     let path = run::checkpoint_path(&args.target)?;

@@ -63,7 +63,12 @@ pub struct Trainer<E: GoalEnv> {
     goals: Box<dyn BehaviourGoals>,
     rng: Rng,
     progress: Progress,
+    /// Sees the training rollouts step by step (a live view); never changes them.
+    rollout_observer: Option<RolloutObserver<E>>,
 }
+
+/// A function shown the environments after every reset and step of the training rollouts.
+pub type RolloutObserver<E> = Box<dyn FnMut(&VecEnv<E>) + Send>;
 
 /// The trainer's own metadata entry (`trainer`) in a checkpoint; the agent, the replay
 /// buffer and (later) the curriculum save their own parts beside it.
@@ -150,6 +155,7 @@ impl<E: GoalEnv> Trainer<E> {
             relabeler,
             goals: Box::new(TaskGoals),
             progress: Progress::default(),
+            rollout_observer: None,
         })
     }
 
@@ -160,6 +166,12 @@ impl<E: GoalEnv> Trainer<E> {
     /// Replaces the choice of behaviour goals (a curriculum's goal generator).
     pub fn set_behaviour_goals(&mut self, goals: Box<dyn BehaviourGoals>) {
         self.goals = goals;
+    }
+
+    /// Shows the training rollouts to `observer` (e.g. a live view), or stops showing them
+    /// (`None`). It only reads the environments: the run stays the same, bit for bit.
+    pub fn set_rollout_observer(&mut self, observer: Option<RolloutObserver<E>>) {
+        self.rollout_observer = observer;
     }
 
     pub fn config(&self) -> &TrainConfig {
@@ -210,7 +222,9 @@ impl<E: GoalEnv> Trainer<E> {
             Some(exploration),
             false,
             &mut self.rng,
-            None,
+            self.rollout_observer
+                .as_deref_mut()
+                .map(|f| f as &mut dyn FnMut(&VecEnv<E>)),
         )?;
         let episodes = result.episodes;
         self.progress.train_episodes += episodes.len() as u64;

@@ -27,7 +27,7 @@ use serde::de::DeserializeOwned;
 use serde::Serialize;
 use serde_json::{json, Map, Value};
 
-use crate::record::{McapOutput, RecordError, JSON_ENCODING};
+use crate::mcap_file::{McapOutput, RecordError, JSON_ENCODING};
 use mamic_sim::trajectory::Trajectory;
 
 /// Topic of the per-step messages.

@@ -4,16 +4,25 @@
 //! files a person or another tool opens:
 //!
 //! - [`render`]: a headless software renderer, snapshots to PNG frames and GIF episodes;
-//! - [`record`]: episodes as MCAP files in Foxglove's scene schemas (the 3-D panel);
+//! - [`record`]: episodes as MCAP files of Foxglove's scene messages (the 3-D panel),
+//!   through the Foxglove SDK;
+//! - `live` (feature `live`): the same messages served live over Foxglove's WebSocket
+//!   protocol on localhost;
 //! - [`demo_io`]: state-only demonstrations as MCAP, written and read back bit for bit.
 //!
 //! Every file is written atomically. It depends on mamic-sim's data types, never the
 //! other way: an env-only user (or the Python environments) does not compile it unless
 //! it draws or writes. It needs no libtorch.
 pub mod demo_io;
+#[cfg(feature = "live")]
+pub mod live;
+mod mcap_file;
 pub mod record;
 pub mod render;
+mod scene_messages;
 
 pub use demo_io::{read_demos, write_demos};
+#[cfg(feature = "live")]
+pub use live::{LiveError, LiveView};
 pub use record::{EpisodeRecorder, RecordError};
 pub use render::{write_gif, write_png, RenderOptions};

@@ -36,7 +36,6 @@
 
 use std::fs::File;
 use std::io::BufWriter;
-use std::ops::{Add, Mul, Neg, Sub};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -264,68 +263,22 @@ pub fn write_gif(
 // Small vector maths
 // =====================================================================================
 
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-struct V3 {
-    x: f32,
-    y: f32,
-    z: f32,
-}
+type V3 = nalgebra::Vector3<f32>;
 
 const fn v3(x: f32, y: f32, z: f32) -> V3 {
-    V3 { x, y, z }
+    V3::new(x, y, z)
 }
 
-impl From<[f32; 3]> for V3 {
-    fn from(a: [f32; 3]) -> Self {
-        v3(a[0], a[1], a[2])
-    }
-}
-
-impl Add for V3 {
-    type Output = V3;
-    fn add(self, o: V3) -> V3 {
-        v3(self.x + o.x, self.y + o.y, self.z + o.z)
-    }
-}
-
-impl Sub for V3 {
-    type Output = V3;
-    fn sub(self, o: V3) -> V3 {
-        v3(self.x - o.x, self.y - o.y, self.z - o.z)
-    }
-}
-
-impl Mul<f32> for V3 {
-    type Output = V3;
-    fn mul(self, k: f32) -> V3 {
-        v3(self.x * k, self.y * k, self.z * k)
-    }
-}
-
-impl Neg for V3 {
-    type Output = V3;
-    fn neg(self) -> V3 {
-        v3(-self.x, -self.y, -self.z)
-    }
-}
-
-impl V3 {
-    fn dot(self, o: V3) -> f32 {
-        self.x * o.x + self.y * o.y + self.z * o.z
-    }
-    fn cross(self, o: V3) -> V3 {
-        v3(
-            self.y * o.z - self.z * o.y,
-            self.z * o.x - self.x * o.z,
-            self.x * o.y - self.y * o.x,
-        )
-    }
-    fn length(self) -> f32 {
-        self.dot(self).sqrt()
-    }
+/// Unit vectors that fall back when there is no direction to keep.
+trait Direction: Sized {
     /// The unit vector along `self`, or `fallback` if `self` is (nearly) zero or not finite.
+    fn normalized_or(self, fallback: V3) -> V3;
+    fn normalized_or_else(self, fallback: impl FnOnce() -> V3) -> V3;
+}
+
+impl Direction for V3 {
     fn normalized_or(self, fallback: V3) -> V3 {
-        let len = self.length();
+        let len = self.norm();
         if len > 1e-9 && len.is_finite() {
             self * (1.0 / len)
         } else {
@@ -333,8 +286,8 @@ impl V3 {
         }
     }
     fn normalized_or_else(self, fallback: impl FnOnce() -> V3) -> V3 {
-        let n = self.normalized_or(V3::default());
-        if n == V3::default() {
+        let n = self.normalized_or(V3::zeros());
+        if n == V3::zeros() {
             fallback()
         } else {
             n
@@ -345,8 +298,8 @@ impl V3 {
 /// Rotates `v` by the unit quaternion `q` = (x, y, z, w).
 fn rotate(q: [f32; 4], v: V3) -> V3 {
     let u = v3(q[0], q[1], q[2]);
-    let t = u.cross(v) * 2.0;
-    v + t * q[3] + u.cross(t)
+    let t = u.cross(&v) * 2.0;
+    v + t * q[3] + u.cross(&t)
 }
 
 /// `q` scaled to unit length; the identity if it is zero or not finite (bad input must not
@@ -437,14 +390,14 @@ fn tessellate_shape(shape: &ShapeInstance, id: u32, out: &mut Vec<Tri>) {
     }
     for [p0, p1, p2] in local_triangles(&shape.kind) {
         let v = [p0, p1, p2].map(|p| rotate(q, p) + centre);
-        let n = (v[1] - v[0]).cross(v[2] - v[0]);
-        let len = n.length();
+        let n = (v[1] - v[0]).cross(&(v[2] - v[0]));
+        let len = n.norm();
         if !len.is_finite() || len <= 1e-12 {
             continue; // degenerate (a pole of a sphere, a zero-size shape) or not finite
         }
         let mut normal = n * (1.0 / len);
         let centroid = (v[0] + v[1] + v[2]) * (1.0 / 3.0);
-        let outwards = normal.dot(centroid - centre);
+        let outwards = normal.dot(&(centroid - centre));
         if outwards < 0.0 {
             normal = -normal;
         }
@@ -599,12 +552,12 @@ impl PerspectiveView {
         let eye = V3::from(camera.eye);
         let forward = (V3::from(camera.target) - eye).normalized_or(v3(1.0, 0.0, 0.0));
         // If `up` is parallel to the view direction, any perpendicular will do.
-        let right = forward.cross(V3::from(camera.up)).normalized_or_else(|| {
+        let right = forward.cross(&V3::from(camera.up)).normalized_or_else(|| {
             forward
-                .cross(v3(0.0, 1.0, 0.0))
+                .cross(&v3(0.0, 1.0, 0.0))
                 .normalized_or(v3(0.0, -1.0, 0.0))
         });
-        let up = right.cross(forward);
+        let up = right.cross(&forward);
         let fov = if camera.fov_y_degrees.is_finite() {
             camera.fov_y_degrees.clamp(1.0, 170.0)
         } else {
@@ -631,7 +584,7 @@ impl PerspectiveView {
     /// Camera coordinates: x right, y up, z the depth along the viewing direction.
     fn to_view(&self, p: V3) -> V3 {
         let d = p - self.eye;
-        v3(d.dot(self.right), d.dot(self.up), d.dot(self.forward))
+        v3(d.dot(&self.right), d.dot(&self.up), d.dot(&self.forward))
     }
 
     /// Screen position of a camera-space point in front of the camera, with 1/depth as nearness.
@@ -656,7 +609,7 @@ impl PerspectiveView {
 impl Projection for PerspectiveView {
     fn facing_normal(&self, tri: &Tri) -> Option<V3> {
         let towards_eye = self.eye - tri.centroid();
-        if tri.normal.dot(towards_eye) > 0.0 {
+        if tri.normal.dot(&towards_eye) > 0.0 {
             Some(tri.normal)
         } else if tri.two_sided {
             Some(-tri.normal)
@@ -708,7 +661,7 @@ struct ViewPolygon {
 /// project to nonsense.
 fn clip_near(v: [V3; 3]) -> ViewPolygon {
     let mut out = ViewPolygon {
-        corners: [V3::default(); 4],
+        corners: [V3::zeros(); 4],
         len: 0,
     };
     for k in 0..3 {
@@ -902,7 +855,7 @@ fn rasterize(width: usize, height: usize, s: [[f32; 3]; 3], mut plot: impl FnMut
 /// Flat Lambert shading plus a hemispheric ambient term (up-facing surfaces catch more sky), so
 /// faces turned away from the light still show their form.
 fn shade(color: Rgb, normal: V3, light: V3) -> Rgb {
-    let diffuse = normal.dot(light).max(0.0);
+    let diffuse = normal.dot(&light).max(0.0);
     let sky = 0.5 + 0.5 * normal.z;
     scale_rgb(color, 0.18 + 0.17 * sky + 0.68 * diffuse)
 }
@@ -1058,7 +1011,7 @@ fn draw_sky_and_ground(canvas: &mut Canvas, view: &PerspectiveView) {
             }
             let Some((hit, t)) = here[x] else {
                 let ray = view.ray(x as f32 + 0.5, y as f32 + 0.5);
-                let elevation = ray.z / ray.length();
+                let elevation = ray.z / ray.norm();
                 canvas.color[i] = mix_rgb(HAZE, SKY_ZENITH, elevation.clamp(0.0, 1.0).sqrt());
                 continue;
             };
@@ -1721,10 +1674,10 @@ mod tests {
     ) -> ShapeInstance {
         let (a, b) = (V3::from(a), V3::from(b));
         let d = b - a;
-        let length = d.length();
+        let length = d.norm();
         let dir = d * (1.0 / length);
         let axis = v3(0.0, 0.0, 1.0)
-            .cross(dir)
+            .cross(&dir)
             .normalized_or(v3(1.0, 0.0, 0.0));
         let half_angle = 0.5 * dir.z.clamp(-1.0, 1.0).acos();
         let (s, c) = half_angle.sin_cos();

@@ -38,21 +38,19 @@ pub fn expert_for(kind: SceneKind) -> Box<dyn Expert> {
     }
 }
 
-type V3 = [f64; 3];
+type V3 = nalgebra::Vector3<f64>;
 
-fn sub(a: V3, b: V3) -> V3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
 fn xy_dist(a: V3, b: V3) -> f64 {
-    (a[0] - b[0]).hypot(a[1] - b[1])
+    (a.x - b.x).hypot(a.y - b.y)
 }
+/// The first three numbers of `s` (a position in an observation).
 fn v3(s: &[f64]) -> V3 {
-    [s[0], s[1], s[2]]
+    V3::new(s[0], s[1], s[2])
 }
 
 /// Proportional move towards `target`, clipped per axis.
 fn toward(grip: V3, target: V3, gripper: f64) -> [f64; 4] {
-    let d = sub(target, grip);
+    let d = target - grip;
     [
         (d[0] * GAIN).clamp(-1.0, 1.0),
         (d[1] * GAIN).clamp(-1.0, 1.0),
@@ -76,7 +74,7 @@ struct ReachExpert;
 
 impl Expert for ReachExpert {
     fn act(&mut self, obs: &GoalObs) -> [f64; 4] {
-        toward(v3(&obs.observation), obs.desired_goal, -1.0)
+        toward(v3(&obs.observation), V3::from(obs.desired_goal), -1.0)
     }
 }
 
@@ -190,19 +188,19 @@ impl Expert for PushExpert {
         let grip = v3(o);
         let obj = v3(&o[3..]);
         let yaw = o[13];
-        let goal = obs.desired_goal;
+        let goal = V3::from(obs.desired_goal);
         let to_goal = [goal[0] - obj[0], goal[1] - obj[1]];
         let dist = to_goal[0].hypot(to_goal[1]);
         let low = obj[2] - 0.01;
         let high = obj[2] + 0.06;
         if dist < 0.01 {
-            return toward(grip, [grip[0], grip[1], high], -1.0);
+            return toward(grip, V3::new(grip[0], grip[1], high), -1.0);
         }
         let goal_dir = [to_goal[0] / dist, to_goal[1] / dist];
         let (aim_dir, aim) = push_aim(obj, goal, goal_dir, yaw);
         let (dir, motion) = push_directions(obj, aim_dir, yaw);
         let standoff = push_standoff(dir, yaw);
-        let behind = [obj[0] - dir[0] * standoff, obj[1] - dir[1] * standoff, low];
+        let behind = V3::new(obj[0] - dir[0] * standoff, obj[1] - dir[1] * standoff, low);
         // Lateral offset of the grip point from the push line, and how far behind it is.
         let rel = [grip[0] - obj[0], grip[1] - obj[1]];
         let along = rel[0] * dir[0] + rel[1] * dir[1];
@@ -232,7 +230,7 @@ impl Expert for PushExpert {
         if in_line {
             // Push: aim past the object's centre, towards the point that puts it on the goal.
             let s = standoff - 0.01;
-            let push_to = [aim[0] - dir[0] * s, aim[1] - dir[1] * s, low];
+            let push_to = V3::new(aim[0] - dir[0] * s, aim[1] - dir[1] * s, low);
             let lat_fix = [obj[0] - dir[0] * (-along), obj[1] - dir[1] * (-along)];
             let mut a = toward(grip, push_to, -1.0);
             a[0] = (a[0] + (lat_fix[0] - grip[0]) * GAIN).clamp(-1.0, 1.0);
@@ -242,11 +240,11 @@ impl Expert for PushExpert {
         let near_object = xy_dist(grip, obj) < standoff + 0.025;
         if near_object && grip[2] < high - 0.02 && xy_dist(grip, behind) > 0.015 {
             // Too close and too low to move sideways without knocking it: rise first.
-            return toward(grip, [grip[0], grip[1], high], -1.0);
+            return toward(grip, V3::new(grip[0], grip[1], high), -1.0);
         }
         if xy_dist(grip, behind) > 0.008 {
             // Travel at the safe height above the block: higher, the arm reaches less far.
-            return toward(grip, [behind[0], behind[1], high], -1.0);
+            return toward(grip, V3::new(behind[0], behind[1], high), -1.0);
         }
         toward(grip, behind, -1.0)
     }
@@ -323,21 +321,21 @@ fn puck_contact_offset(dir: [f64; 2]) -> [f64; 2] {
 impl SlideExpert {
     fn approach(&mut self, grip: V3, puck: V3, dir: [f64; 2], low: f64, high: f64) -> [f64; 4] {
         let c = puck_contact_offset(dir);
-        let start = [
+        let start = V3::new(
             puck[0] + c[0] - dir[0] * SLIDE_GAP,
             puck[1] + c[1] - dir[1] * SLIDE_GAP,
             low,
-        ];
+        );
         let off = xy_dist(grip, start);
         if off < 0.006 && grip[2] < puck[2] + 0.005 {
             self.phase = SlidePhase::Push;
         }
         if xy_dist(grip, puck) < 0.08 && grip[2] < high - 0.02 && off > 0.01 {
             // Low beside the puck: rise before moving, so as not to knock it.
-            return toward(grip, [grip[0], grip[1], high], -1.0);
+            return toward(grip, V3::new(grip[0], grip[1], high), -1.0);
         }
         if off > 0.006 {
-            return toward(grip, [start[0], start[1], high], -1.0);
+            return toward(grip, V3::new(start[0], start[1], high), -1.0);
         }
         toward(grip, start, -1.0)
     }
@@ -391,7 +389,7 @@ impl Expert for SlideExpert {
         let o = &obs.observation;
         let grip = v3(o);
         let puck = v3(&o[3..]);
-        let goal = obs.desired_goal;
+        let goal = V3::from(obs.desired_goal);
         let to_goal = [goal[0] - puck[0], goal[1] - puck[1]];
         let dist = to_goal[0].hypot(to_goal[1]);
         let dir = if dist > 1e-6 {
@@ -459,13 +457,13 @@ impl Expert for PickExpert {
             fingers_on_block && xy_dist(grip, obj) < 0.025 && (grip[2] - obj[2]).abs() < 0.04;
         match self.phase {
             PickPhase::Approach => {
-                let above = [obj[0], obj[1], obj[2] + 0.05];
+                let above = V3::new(obj[0], obj[1], obj[2] + 0.05);
                 if xy_dist(grip, obj) < 0.008 && (grip[2] - above[2]).abs() < 0.02 {
                     self.phase = PickPhase::Descend;
                 }
                 if grip[2] < obj[2] + 0.04 && xy_dist(grip, obj) > 0.03 {
                     // Low and beside the object: rise before moving over it.
-                    return toward(grip, [grip[0], grip[1], above[2]], 1.0);
+                    return toward(grip, V3::new(grip[0], grip[1], above[2]), 1.0);
                 }
                 toward(grip, above, 1.0)
             }
@@ -492,32 +490,24 @@ impl Expert for PickExpert {
             PickPhase::Carry => {
                 if !held {
                     self.phase = PickPhase::Approach;
-                    return toward(grip, [grip[0], grip[1], grip[2] + 0.05], 1.0);
+                    return toward(grip, V3::new(grip[0], grip[1], grip[2] + 0.05), 1.0);
                 }
                 let target = if self.via_receptor && o[28] < 0.5 {
                     // Into the receptor site, just above the table.
-                    [o[25], o[26], o[27] + 0.015]
+                    V3::new(o[25], o[26], o[27] + 0.015)
                 } else {
-                    obs.desired_goal
+                    V3::from(obs.desired_goal)
                 };
                 // Lift clear of the table before travelling sideways.
                 let clear = self.table_height + 0.02;
                 let waypoint =
                     if xy_dist(obj, target) > 0.03 && obj[2] < clear && target[2] > obj[2] - 0.01 {
-                        [obj[0], obj[1], clear + 0.01]
+                        V3::new(obj[0], obj[1], clear + 0.01)
                     } else {
                         target
                     };
-                let offset = sub(grip, obj);
-                let mut a = toward(
-                    grip,
-                    [
-                        waypoint[0] + offset[0],
-                        waypoint[1] + offset[1],
-                        waypoint[2] + offset[2],
-                    ],
-                    -1.0,
-                );
+                let offset = grip - obj;
+                let mut a = toward(grip, waypoint + offset, -1.0);
                 // Lift gently: at full speed the block slips down out of the grasp.
                 a[2] = a[2].min(CARRY_LIFT);
                 a
