@@ -3,6 +3,7 @@
 //! They read only what a policy sees (the observation dict), so their trajectories are
 //! honest state-only demonstrations for the macro curriculum.
 use crate::env::{FetchEnv, GoalEnv, GoalObs, MAX_EPISODE_STEPS};
+use crate::world::ENV_DT;
 use crate::error::Result;
 use crate::scene::SceneKind;
 use crate::trajectory::Trajectory;
@@ -11,9 +12,6 @@ use crate::trajectory::Trajectory;
 const FULL_SPEED: f64 = 0.8;
 /// Gain from position error (m) to action.
 const GAIN: f64 = 20.0;
-/// Deceleration of the puck on the slide table (m/s^2), measured in this world
-/// (friction 0.1; see the `puck_slides_further_than_block` test).
-const PUCK_DECELERATION: f64 = 0.98;
 
 /// A scripted policy.
 pub trait Expert: Send {
@@ -262,6 +260,8 @@ struct SlideExpert {
     /// slips along the fingertips' flat face, so it moves closer to the face's normal
     /// than the grip does; this offset is learnt during the push from its velocity.
     steer: f64,
+    /// Steps since the reset: the stroke aims at where the puck is when the episode ends.
+    steps: usize,
 }
 
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -301,9 +301,23 @@ fn puck_velocity(o: &[f64]) -> [f64; 2] {
     ]
 }
 
-/// The speed at which the puck coasts `dist` before friction stops it.
-fn coasting_speed(dist: f64) -> f64 {
-    (2.0 * PUCK_DECELERATION * dist.max(0.0)).sqrt()
+/// The speed at which the puck, left alone, has coasted `dist` when the episode ends in
+/// `seconds` (the puck slides on at a creep rather than stopping: see `world::puck`).
+fn coasting_speed(dist: f64, seconds: f64) -> f64 {
+    if dist <= 0.0 {
+        return 0.0;
+    }
+    // Bisection: the distance grows with the speed.
+    let (mut lo, mut hi) = (0.0, 3.0);
+    for _ in 0..30 {
+        let mid = 0.5 * (lo + hi);
+        if crate::world::puck::coast_distance(mid, seconds) < dist {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    hi
 }
 
 /// Where the grip point must be, relative to the puck's centre, for the fingertips to
@@ -351,7 +365,8 @@ impl SlideExpert {
     ) -> [f64; 4] {
         let v = puck_velocity(o);
         let v_along = v[0] * dir[0] + v[1] * dir[1];
-        let needed = coasting_speed(dist - 0.01);
+        let seconds_left = MAX_EPISODE_STEPS.saturating_sub(self.steps) as f64 * ENV_DT;
+        let needed = coasting_speed(dist - 0.01, seconds_left);
         let from_center = (grip[0] - SLIDE_REACH_CENTER[0]).hypot(grip[1] - SLIDE_REACH_CENTER[1]);
         if v_along >= needed || from_center > SLIDE_REACH_RADIUS {
             self.phase = SlidePhase::Released;
@@ -391,6 +406,14 @@ impl Expert for SlideExpert {
         let puck = v3(&o[3..]);
         let goal = V3::from(obs.desired_goal);
         let to_goal = [goal[0] - puck[0], goal[1] - puck[1]];
+        let action = self.act_towards(o, grip, puck, to_goal);
+        self.steps += 1;
+        action
+    }
+}
+
+impl SlideExpert {
+    fn act_towards(&mut self, o: &[f64], grip: V3, puck: V3, to_goal: [f64; 2]) -> [f64; 4] {
         let dist = to_goal[0].hypot(to_goal[1]);
         let dir = if dist > 1e-6 {
             [to_goal[0] / dist, to_goal[1] / dist]
@@ -407,7 +430,8 @@ impl Expert for SlideExpert {
             SlidePhase::Push => self.push(o, grip, puck, dir, dist, low),
             SlidePhase::Released => {
                 let v = puck_velocity(o);
-                let at_rest = v[0].hypot(v[1]) < 0.02;
+                // Creeping counts as at rest: the puck slides on slowly rather than stopping.
+                let at_rest = v[0].hypot(v[1]) < crate::world::puck::CREEP_SPEED as f64;
                 if at_rest && dist > 0.03 {
                     self.phase = SlidePhase::Approach;
                 }

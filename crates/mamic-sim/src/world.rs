@@ -42,7 +42,105 @@ const FINGER_MAX_FORCE: f32 = 200.0;
 const FINGER_FRICTION: f32 = 1.0;
 const GRIPPER_FRICTION: f32 = 1.0;
 const CONTACT_HZ: f32 = 120.0;
+/// The object's linear damping (1/s): a little air drag.
+const OBJECT_LINEAR_DAMPING: f64 = 0.005;
 const CONTACT_DAMPING: f32 = 5.0;
+
+/// The slide puck's contacts, made to behave like Fetch's soft MuJoCo contacts as
+/// measured side by side (benchmarks/fidelity, docs/fidelity.md). Rapier's rigid
+/// contacts give a puck that leaves the pusher at the pusher's speed and then brakes at
+/// g mu until it stops; MuJoCo's puck leaves a full-speed stroke 1.33x faster than the
+/// gripper, brakes at 0.89 m/s^2 above 0.3 m/s, at only 0.15 m/s^2 below 0.25 m/s, and
+/// hardly at all below about 0.05 m/s, so that it creeps on instead of stopping.
+pub(crate) mod puck {
+    /// Restitution of the puck against the gripper, fingers and arm: the kick of the stroke.
+    pub const PUSHER_RESTITUTION: f32 = 0.45;
+    /// Puck-table friction coefficient while sliding fast (above `FAST_SPEED`).
+    pub const FAST_FRICTION: f32 = 0.091;
+    /// ... and while sliding slowly (`CREEP_SPEED` to `SLOW_SPEED`); it fades out below
+    /// `CREEP_SPEED`, where MuJoCo's puck creeps on almost without braking.
+    pub const SLOW_FRICTION: f32 = 0.0156;
+    pub const CREEP_SPEED: f32 = 0.05;
+    pub const SLOW_SPEED: f32 = 0.25;
+    pub const FAST_SPEED: f32 = 0.30;
+
+    /// How far (m) a puck sliding freely at `speed` (m/s) travels in `seconds`, by the
+    /// friction law below stepped like the world (10 ms steps, the object's linear
+    /// damping): what a scripted stroke aims with.
+    pub fn coast_distance(speed: f64, seconds: f64) -> f64 {
+        let dt = super::PHYSICS_DT;
+        let (mut v, mut travelled, mut t) = (speed.max(0.0), 0.0, 0.0);
+        while t < seconds && v > 0.0 {
+            let braking = 9.81 * f64::from(table_friction(v as f32));
+            v = ((v - braking * dt) / (1.0 + dt * super::OBJECT_LINEAR_DAMPING)).max(0.0);
+            travelled += v * dt;
+            t += dt;
+        }
+        travelled
+    }
+
+    /// The puck-table friction coefficient at horizontal puck speed `speed` (m/s).
+    pub fn table_friction(speed: f32) -> f32 {
+        if speed >= FAST_SPEED {
+            FAST_FRICTION
+        } else if speed > SLOW_SPEED {
+            let t = (speed - SLOW_SPEED) / (FAST_SPEED - SLOW_SPEED);
+            SLOW_FRICTION + t * (FAST_FRICTION - SLOW_FRICTION)
+        } else if speed >= CREEP_SPEED {
+            SLOW_FRICTION
+        } else {
+            SLOW_FRICTION * (speed / CREEP_SPEED).powi(12)
+        }
+    }
+}
+
+/// Friction of the object against the gripper's palm body (and the fingers of a
+/// blocked gripper, which are part of it). Fetch's soft contacts let a block pushed
+/// off-centre slide along the pusher by 2-3 cm as it turns; with the full coefficient
+/// (1.0) it pivots on the pusher instead. Free fingers keep the object's own friction,
+/// which grasping relies on.
+const PUSHER_FRICTION: f32 = 0.08;
+
+/// Sets the object's contact coefficients each physics step: against the table (the
+/// slide puck's speed-dependent friction, see [`puck`]) and against the gripper.
+struct ObjectContacts {
+    object: ColliderHandle,
+    object_body: RigidBodyHandle,
+    is_puck: bool,
+    table: ColliderHandle,
+    palm_body: RigidBodyHandle,
+}
+
+impl PhysicsHooks for ObjectContacts {
+    fn modify_solver_contacts(&self, context: &mut ContactModificationContext) {
+        let (other, other_body) = if context.collider1 == self.object {
+            (context.collider2, context.rigid_body2)
+        } else if context.collider2 == self.object {
+            (context.collider1, context.rigid_body1)
+        } else {
+            return;
+        };
+        let velocity = context.bodies[self.object_body].linvel();
+        let speed = velocity.x.hypot(velocity.y);
+        // The robot's bodies move; the table and the floor are fixed.
+        let against_robot = other_body.is_some_and(|b| !context.bodies[b].is_fixed());
+        let Some(manifold) = context.rigid_mut() else {
+            return;
+        };
+        if other == self.table {
+            if self.is_puck {
+                *manifold.friction = puck::table_friction(speed);
+            }
+            return;
+        }
+        if other_body == Some(self.palm_body) {
+            *manifold.friction = PUSHER_FRICTION;
+        }
+        if self.is_puck && against_robot {
+            *manifold.restitution = puck::PUSHER_RESTITUTION;
+        }
+    }
+}
 
 mod groups {
     use rapier3d::prelude::{Group, InteractionGroups, InteractionTestMode};
@@ -122,6 +220,8 @@ pub struct World {
     grip_target: Vector3<f64>,
     /// Commanded opening of each finger (m).
     finger_command: f64,
+    /// The object's contact model (scenes with an object).
+    object_contacts: Option<ObjectContacts>,
 }
 
 fn v3(v: Vector3<f64>) -> Vector {
@@ -198,12 +298,16 @@ impl World {
         // squeezed block is not sunk into by the fingers.
         physics.integration_parameters.contact_softness =
             SpringCoefficients::new(CONTACT_HZ, CONTACT_DAMPING);
+        // One Coulomb friction constraint per contact point. Rapier's default (Simplified)
+        // adds a "twist" constraint that stops all rotation in a contact's plane: a block
+        // pushed off-centre then hardly yawed (0.02-0.1 of MuJoCo's yaw, docs/fidelity.md).
+        physics.integration_parameters.friction_model = FrictionModel::Coulomb;
 
         let table = params.table;
         let table_body = physics.insert_body(RigidBodyBuilder::fixed());
         let c = table.center;
         let h = table.half_extents;
-        physics.insert_collider(
+        let table_collider = physics.insert_collider(
             ColliderBuilder::cuboid(h[0] as f32, h[1] as f32, h[2] as f32)
                 .translation(Vector::new(c[0] as f32, c[1] as f32, c[2] as f32))
                 .friction(table.friction as f32)
@@ -219,6 +323,7 @@ impl World {
             Some(table_body),
         );
 
+        let mut object_collider = None;
         let object = state.object.map(|o| {
             let shape = params.object.expect("object state implies an object");
             let body = physics.insert_body(
@@ -226,10 +331,11 @@ impl World {
                     .pose(Pose::from_parts(v3(o.position), rot(&o.rotation)))
                     .linvel(v3(o.linvel))
                     .angvel(v3(o.angvel))
-                    .linear_damping(0.005)
+                    .linear_damping(OBJECT_LINEAR_DAMPING as f32)
                     .angular_damping(0.005)
                     .can_sleep(false),
             );
+            let is_puck = matches!(shape, ObjectShape::Puck { .. });
             let collider = match shape {
                 ObjectShape::Cube { half } => {
                     ColliderBuilder::cuboid(half as f32, half as f32, half as f32)
@@ -240,14 +346,16 @@ impl World {
                 } => ColliderBuilder::cylinder(half_height as f32, radius as f32)
                     .rotation(Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0)),
             };
-            physics.insert_collider(
+            let collider = physics.insert_collider(
                 collider
                     .mass(params.object_mass as f32)
                     .friction(params.object_friction as f32)
                     .friction_combine_rule(CoefficientCombineRule::Max)
-                    .collision_groups(groups::object()),
+                    .collision_groups(groups::object())
+                    .active_hooks(ActiveHooks::MODIFY_SOLVER_CONTACTS),
                 Some(body),
             );
+            object_collider = Some((collider, body, is_puck));
             body
         });
 
@@ -261,6 +369,14 @@ impl World {
                 .gravity_scale(0.0)
                 .can_sleep(false),
         );
+        let object_contacts =
+            object_collider.map(|(object, object_body, is_puck)| ObjectContacts {
+                object,
+                object_body,
+                is_puck,
+                table: table_collider,
+                palm_body: gripper,
+            });
         let palm_volume: f32 = arm.gripper_shapes.len().max(1) as f32;
         for shape in &arm.gripper_shapes {
             physics.insert_collider(
@@ -362,6 +478,7 @@ impl World {
             arm_links,
             grip_target,
             finger_command: state.fingers[0].max(state.fingers[1]),
+            object_contacts,
         }
     }
 
@@ -476,7 +593,10 @@ impl World {
         let v_new = v + accel * PHYSICS_DT;
         self.physics.bodies[self.gripper].set_linvel(v3(v_new), true);
         self.drive_fingers();
-        self.physics.step();
+        match &self.object_contacts {
+            Some(hooks) => self.physics.step_with_events(hooks, &()),
+            None => self.physics.step(),
+        }
     }
 
     /// Places the arm's links on the gripper by inverse kinematics. Returns the IK's

@@ -180,6 +180,92 @@ fn puck_slides_further_than_block() {
     );
 }
 
+/// Drives the grip point towards `target` with a proportional action for `steps` steps.
+fn drive_to(e: &mut FetchEnv, target: [f64; 3], steps: usize) {
+    for _ in 0..steps {
+        let p = e.world().grip_position();
+        let a: Vec<f64> = (0..3)
+            .map(|i| ((target[i] - p[i]) * 20.0).clamp(-1.0, 1.0))
+            .chain([0.0])
+            .collect();
+        e.step(&a).unwrap();
+    }
+}
+
+/// Puck speeds (m/s) over `steps` steps after a full-speed stroke of 5 steps from 10 cm
+/// behind it (the fidelity suite's slide probe), and the gripper's peak speed.
+fn slide_stroke(steps: usize) -> (Vec<f64>, f64) {
+    let mut e = env(SceneKind::Slide);
+    let obs = e.reset(Some(1000));
+    let puck = obs.observation[3..6].to_vec();
+    let low = obs.observation[2];
+    drive_to(&mut e, [puck[0] - 0.10, puck[1], low + 0.08], 25);
+    drive_to(&mut e, [puck[0] - 0.10, puck[1], low], 15);
+    let (mut speeds, mut grip_peak) = (Vec::new(), 0.0f64);
+    let mut previous = e.observe().observation;
+    for t in 0..steps {
+        let a = if t < 5 { [1.0, 0.0, 0.0, 0.0] } else { [0.0; 4] };
+        let o = e.step(&a).unwrap().obs.observation;
+        let speed = |from: usize| (o[from] - previous[from]).hypot(o[from + 1] - previous[from + 1]) / 0.04;
+        grip_peak = grip_peak.max(speed(0));
+        speeds.push(speed(3));
+        previous = o;
+    }
+    (speeds, grip_peak)
+}
+
+#[test]
+fn a_stroke_launches_the_puck_faster_than_the_pusher_and_it_creeps_instead_of_stopping() {
+    // MuJoCo Fetch (docs/fidelity.md): launch 1.10 m/s from a gripper at 0.83, 0.89 m/s^2
+    // above 0.3 m/s, 0.15 m/s^2 below 0.25 m/s, still creeping at 0.045 m/s at step 100.
+    let (speeds, grip_peak) = slide_stroke(100);
+    let launch = speeds.iter().cloned().fold(0.0, f64::max);
+    assert!(launch > 1.2 * grip_peak, "launch {launch} m/s, gripper {grip_peak} m/s");
+    let creep = speeds[90..].iter().sum::<f64>() / 10.0;
+    assert!(creep > 0.02 && creep < 0.07, "creep {creep} m/s");
+    // Braking while fast is Coulomb friction (mu about 0.09); while slow much weaker.
+    let fast: Vec<usize> = (5..speeds.len()).filter(|&i| speeds[i] > 0.4 && speeds[i] < 0.9).collect();
+    let slow: Vec<usize> = (5..speeds.len()).filter(|&i| speeds[i] > 0.08 && speeds[i] < 0.2).collect();
+    let rate = |idx: &[usize]| {
+        let (a, b) = (idx[0], idx[idx.len() - 1]);
+        (speeds[a] - speeds[b]) / ((b - a) as f64 * 0.04)
+    };
+    let (fast_rate, slow_rate) = (rate(&fast), rate(&slow));
+    assert!((0.75..1.05).contains(&fast_rate), "fast braking {fast_rate} m/s^2");
+    assert!((0.1..0.2).contains(&slow_rate), "slow braking {slow_rate} m/s^2");
+}
+
+/// The block's yaw (rad) and its slide along the pusher (m) after 15 steps of pushing
+/// along +x at half speed with the pusher `offset` m to the block's +y side.
+fn off_centre_push(offset: f64) -> (f64, f64) {
+    let mut e = env(SceneKind::Push);
+    let obs = e.reset(Some(2));
+    let block = obs.observation[3..6].to_vec();
+    let low = obs.observation[2];
+    let start = [block[0] - 0.07, block[1] + offset, low];
+    drive_to(&mut e, [start[0], start[1], low + 0.08], 25);
+    drive_to(&mut e, start, 15);
+    let before = e.observe().observation;
+    for _ in 0..15 {
+        e.step(&[0.5, 0.0, 0.0, 0.0]).unwrap();
+    }
+    let after = e.observe().observation;
+    let yaw = after[13] - before[13];
+    let slide = (after[4] - after[1]) - (before[4] - before[1]);
+    (yaw, slide)
+}
+
+#[test]
+fn a_block_pushed_off_centre_turns_and_slides_along_the_pusher() {
+    // MuJoCo Fetch at 2 cm: yaw -1.02 rad, 3.2 cm along the pusher (docs/fidelity.md);
+    // with Rapier's default friction model it yawed 0.04 rad and stuck to the pusher.
+    let (yaw, slide) = off_centre_push(0.02);
+    assert!(yaw < -0.5, "yaw {yaw} rad");
+    assert!(slide.abs() > 0.01, "slide along the pusher {slide} m");
+    let (centred_yaw, _) = off_centre_push(0.0);
+    assert!(centred_yaw.abs() < 0.05, "a centred push turned the block by {centred_yaw} rad");
+}
+
 #[test]
 fn receptor_activates_only_when_the_object_passes_through() {
     let mut e = env(SceneKind::Receptor);
