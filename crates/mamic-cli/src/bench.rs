@@ -78,6 +78,44 @@ pub fn experts(episodes: u64, first_seed: u64) -> Result<()> {
     Ok(())
 }
 
+/// `mamic bench soak`: one table row per scene; an error if any promise broke.
+pub fn soak(steps: u64, seed: u64) -> Result<()> {
+    anyhow::ensure!(steps > 0, "--steps must be at least 1");
+    println!("| scene | steps | episodes | steps/s | max object speed (m/s) | max spin (rad/s) | max gripper speed (m/s) | max sink (mm) | steps object off table | replay | violation |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    let mut broken = Vec::new();
+    for (i, config) in all_scene_configs().into_iter().enumerate() {
+        let r = mamic_sim::soak::soak(&config, steps, mamic_util::derive_seed(seed, i as u64))?;
+        println!(
+            "| {} | {} | {} | {:.0} | {:.3} | {:.2} | {:.3} | {:.2} | {} | {} | {} |",
+            r.scene,
+            r.steps,
+            r.episodes,
+            r.steps as f64 / r.seconds,
+            r.max_object_speed,
+            r.max_object_spin,
+            r.max_gripper_speed,
+            1000.0 * r.max_sink,
+            r.steps_object_off_table,
+            if r.replay_identical {
+                "identical"
+            } else {
+                "DIFFERS"
+            },
+            r.violation.as_deref().unwrap_or("none")
+        );
+        if r.violation.is_some() || !r.replay_identical {
+            broken.push(r.scene);
+        }
+    }
+    anyhow::ensure!(
+        broken.is_empty(),
+        "the soak found broken promises in: {}",
+        broken.join(", ")
+    );
+    Ok(())
+}
+
 #[derive(clap::Args)]
 pub struct LearnerArgs {
     /// Scene whose observation size the networks get, and that the training run uses.
@@ -130,7 +168,7 @@ pub fn learner(args: LearnerArgs) -> Result<()> {
         100.0 * u.update_gflops / u.matmul_gflops
     );
     config.schedule.updates_per_cycle = 40 * args.workers;
-    let envs = mamic_core::run::scene_envs(&config);
+    let envs = mamic_core::run::scene_envs(&config)?;
     let t = mamic_core::bench::measure_training(config, envs, args.cycles)?;
     println!(
         "training {} ({} worker(s), 40 updates per 100 env steps): {:.1} env steps/s, {:.1} updates/s ({} steps, {} updates in {:.1} s)",

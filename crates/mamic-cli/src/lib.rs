@@ -100,6 +100,16 @@ enum BenchWhat {
     },
     /// Learner throughput: updates/s against the matrix-multiply limit, and training env steps/s.
     Learner(bench::LearnerArgs),
+    /// The physics soak: random actions and resets in every scene, checking every step
+    /// (finite observations, no object under the table or out of the world, bounded
+    /// speeds) and replaying the first episodes bit for bit. Exits 1 on a violation.
+    Soak {
+        /// Steps per scene.
+        #[arg(long, default_value_t = 100_000)]
+        steps: u64,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
     /// Success rate of the scripted expert of every scene (success at the last step).
     Experts {
         /// Episodes per scene (seeds FIRST_SEED..FIRST_SEED+N).
@@ -208,6 +218,9 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Bench {
             what: BenchWhat::Learner(args),
         } => bench::learner(args),
+        Command::Bench {
+            what: BenchWhat::Soak { steps, seed },
+        } => bench::soak(steps, seed),
         Command::Train(args) => train::train(args),
         Command::Eval(args) => train::eval(args),
     }
@@ -228,6 +241,7 @@ fn demo(config: &SceneConfig, episodes: u64, seed: u64, out: &Path) -> Result<()
     if episodes == 0 {
         bail!("--episodes must be at least 1");
     }
+    check_output("-o", out, &[&MCAP], &[])?;
     let mut env = FetchEnv::new(config.clone());
     let mut expert = expert_for(config.kind);
     let bar = progress(episodes, "demo");
@@ -287,6 +301,10 @@ fn render(
     out: &Path,
     options: &RenderOptions,
 ) -> Result<()> {
+    check_output("-o", out, &[&PNG, &GIF], &[])?;
+    if let Some(why) = options.size_problem() {
+        bail!("--width/--height: {why}");
+    }
     let ext = out
         .extension()
         .and_then(|e| e.to_str())
@@ -317,7 +335,7 @@ fn record(
     live: &live::LiveArgs,
 ) -> Result<()> {
     if let Some(out) = out {
-        check_output_directory("-o", out)?;
+        check_output("-o", out, &[&MCAP], &[])?;
     }
     // Before the episode: a port in use fails at once.
     let view = live.start()?;
@@ -342,11 +360,77 @@ fn record(
     Ok(())
 }
 
-/// Refuses an output whose directory does not exist, before any work is done.
-pub(crate) fn check_output_directory(flag: &str, out: &Path) -> Result<()> {
+/// The kinds of file the commands write, by extension and leading bytes.
+pub(crate) const MCAP: OutputKind = OutputKind {
+    extensions: &["mcap"],
+    magic: b"\x89MCAP0\r\n",
+};
+pub(crate) const PNG: OutputKind = OutputKind {
+    extensions: &["png"],
+    magic: b"\x89PNG\r\n\x1a\n",
+};
+pub(crate) const GIF: OutputKind = OutputKind {
+    extensions: &["gif"],
+    magic: b"GIF8",
+};
+
+pub(crate) struct OutputKind {
+    extensions: &'static [&'static str],
+    magic: &'static [u8],
+}
+
+/// Checks an output before any work is done: its extension, its directory, that it is
+/// none of the command's `inputs`, and that a file already there is of the same kind
+/// (it is replaced atomically; anything else is left alone).
+pub(crate) fn check_output(
+    flag: &str,
+    out: &Path,
+    kinds: &[&OutputKind],
+    inputs: &[&Path],
+) -> Result<()> {
+    let extension = out
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase())
+        .unwrap_or_default();
+    let Some(kind) = kinds
+        .iter()
+        .find(|k| k.extensions.contains(&extension.as_str()))
+    else {
+        let wanted: Vec<String> = kinds
+            .iter()
+            .flat_map(|k| k.extensions)
+            .map(|e| format!(".{e}"))
+            .collect();
+        bail!(
+            "{flag} {}: the file must end in {}",
+            out.display(),
+            wanted.join(" or ")
+        );
+    };
     let dir = mamic_util::atomic::directory_of(out);
     if !dir.is_dir() {
         bail!("{flag} {}: no directory {}", out.display(), dir.display());
+    }
+    if let Ok(existing) = out.canonicalize() {
+        for input in inputs {
+            if input.canonicalize().is_ok_and(|i| i == existing) {
+                bail!(
+                    "{flag} {}: that is this command's input; not overwritten",
+                    out.display()
+                );
+            }
+        }
+        let mut head = vec![0u8; kind.magic.len()];
+        let same_kind = std::fs::File::open(out)
+            .and_then(|mut f| std::io::Read::read_exact(&mut f, &mut head))
+            .is_ok_and(|()| head == kind.magic);
+        if !same_kind {
+            bail!(
+                "{flag} {}: a file that is not .{extension} content is already there; not overwritten (remove it or choose another name)",
+                out.display()
+            );
+        }
     }
     Ok(())
 }

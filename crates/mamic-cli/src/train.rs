@@ -45,7 +45,8 @@ pub struct TrainArgs {
     /// Continue the run in this directory from its latest checkpoint, with its own config
     /// (to the epoch count it was started with).
     #[arg(long, conflicts_with_all = ["scene", "algo", "epochs", "seed", "workers", "config", "set", "out", "device"])]
-    resume: Option<PathBuf>,    /// Show the training rollouts (the first worker's episodes) live in Foxglove.
+    resume: Option<PathBuf>,
+    /// Show the training rollouts (the first worker's episodes) live in Foxglove.
     #[command(flatten)]
     live: crate::live::LiveArgs,
 }
@@ -104,15 +105,27 @@ pub fn train(args: TrainArgs) -> Result<()> {
     let view = args.live.start()?;
     let (mut trainer, dir) = match &args.resume {
         Some(dir) => {
-            let (config, ck, path) = run::open_for_resume(dir)?;
-            let trainer = Trainer::from_checkpoint(&ck, &path, run::scene_envs(&config))?;
+            let trainer = match run::open_for_resume(dir)? {
+                run::Resume::Checkpoint(config, ck, path) => {
+                    Trainer::from_checkpoint(&ck, &path, run::scene_envs(&config)?)?
+                }
+                run::Resume::Start(config) => {
+                    println!(
+                        "{} stopped before its first epoch finished: starting it again from its {}",
+                        dir.display(),
+                        run::CONFIG_FILE
+                    );
+                    let envs = run::scene_envs(&config)?;
+                    Trainer::new(config, envs)?
+                }
+            };
             println!(
                 "resuming {} at epoch {} of {}",
                 dir.display(),
                 trainer.progress().epochs_done,
-                config.schedule.epochs
+                trainer.config().schedule.epochs
             );
-            (trainer, RunDir { path: dir.clone() })
+            (trainer, RunDir::reopen(dir)?)
         }
         None => {
             let config = resolve_config(&args)?;
@@ -126,13 +139,11 @@ pub fn train(args: TrainArgs) -> Result<()> {
                     config.scene.name, config.run.seed
                 ))
             });
-            if out.join(run::CONFIG_FILE).exists() {
-                bail!("{} already holds a run: continue it with --resume {0}, or choose another --out", out.display());
-            }
+            RunDir::check_free(&out)?;
             // The trainer before anything is written: a run directory of a run that
             // cannot start (no such device, say) would only be in the way of the
             // corrected command.
-            let envs = run::scene_envs(&config);
+            let envs = run::scene_envs(&config)?;
             let trainer = Trainer::new(config, envs)?;
             let dir = RunDir::create(&out)?;
             dir.write_config(trainer.config())?;
@@ -232,20 +243,17 @@ pub fn eval(args: EvalArgs) -> Result<()> {
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
-    if let Some(p) = &args.render {
-        if p.extension()
-            .and_then(|e| e.to_str())
-            .map(|e| e.to_ascii_lowercase())
-            != Some("gif".into())
-        {
-            bail!("--render {}: the file must end in .gif", p.display());
-        }
+    // Before anything is read or run: an output that cannot be written fails at once,
+    // and neither may replace the checkpoint being evaluated (the target or, for a run
+    // directory, its checkpoints).
+    let best = args.target.join(run::BEST_CHECKPOINT);
+    let latest = args.target.join(run::LATEST_CHECKPOINT);
+    let inputs = [args.target.as_path(), best.as_path(), latest.as_path()];
+    if let Some(out) = &args.record {
+        crate::check_output("--record", out, &[&crate::MCAP], &inputs)?;
     }
-    // Before the episodes run: an output that cannot be written fails at once.
-    for (flag, out) in [("--record", &args.record), ("--render", &args.render)] {
-        if let Some(out) = out {
-            crate::check_output_directory(flag, out)?;
-        }
+    if let Some(out) = &args.render {
+        crate::check_output("--render", out, &[&crate::GIF], &inputs)?;
     }
     let path = run::checkpoint_path(&args.target)?;
     let (config, ck) = Trainer::<FetchEnv>::config_of(&path)?;

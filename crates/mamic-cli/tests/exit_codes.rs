@@ -39,10 +39,12 @@ fn unwritable_output_names_the_path() {
 
 #[test]
 fn an_io_error_is_said_once() {
-    let out = mamic(&["render", "reach", "-o", "/nonexistent-dir/frame.png"]);
+    // A directory that exists but takes no new files (a missing directory is found
+    // before any work, without an I/O error).
+    let out = mamic(&["render", "reach", "-o", "/proc/frame.png"]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("/nonexistent-dir/frame.png"), "{err}");
+    assert!(err.contains("/proc/frame.png"), "{err}");
     assert_eq!(err.matches("os error").count(), 1, "{err}");
 }
 

@@ -4,18 +4,11 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
-fn mamic(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_mamic"))
-        .args(args)
-        .output()
-        .unwrap()
-}
+mod common;
+use common::mamic;
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("mamic-train-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    common::scratch("mamic-train", name)
 }
 
 /// A tiny reach budget: epochs of 3 cycles, 2 test episodes.

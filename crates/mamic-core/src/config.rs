@@ -290,7 +290,21 @@ impl TrainConfig {
             Ok(mut t) => t.remove("v").expect("parsed key"),
             Err(_) => toml::Value::String(raw.trim().to_string()),
         };
-        let mut tree = toml::Value::try_from(&*self).expect("a config always serialises");
+        let already_invalid = self.first_problem().is_some();
+        let mut tree = match toml::Value::try_from(&*self) {
+            Ok(tree) => tree,
+            Err(e) => {
+                // A field TOML cannot hold (a seed beyond 2^63 - 1) is named by validation.
+                self.validate("command line")?;
+                return Err(CoreError::Config {
+                    origin: origin.clone(),
+                    message: format!(
+                        "the config cannot be written as TOML: {}",
+                        one_line(&e.to_string())
+                    ),
+                });
+            }
+        };
         let mut node = &mut tree;
         let keys: Vec<&str> = path.split('.').collect();
         for (i, key) in keys.iter().enumerate() {
@@ -316,96 +330,184 @@ impl TrainConfig {
                     origin: origin.clone(),
                     message: format!("field `{path}`: {}", one_line(&e.to_string())),
                 })?;
-        updated.validate(&origin)?;
+        // A problem the config had before this assignment is not this assignment's: the
+        // final validation reports it against its own origin.
+        if !already_invalid {
+            updated.validate(&origin)?;
+        }
         *self = updated;
         Ok(())
     }
 
     /// Range checks serde cannot express.
     pub fn validate(&self, origin: &str) -> Result<()> {
-        let bad = |field: &str, why: String| {
+        self.first_problem().map_or(Ok(()), |(field, why)| {
             Err(CoreError::Config {
                 origin: origin.into(),
                 message: format!("field `{field}`: {why}"),
             })
-        };
+        })
+    }
+
+    /// The first field out of its range, and why; every numeric field has one.
+    fn first_problem(&self) -> Option<(&'static str, String)> {
         if mamic_sim::SceneKind::from_name(&self.scene.name).is_err() {
-            return bad(
-                "scene.name",
-                format!(
-                    "unknown scene {:?} (`mamic scenes` lists them)",
-                    self.scene.name
-                ),
+            let why = format!(
+                "unknown scene {:?} (`mamic scenes` lists them)",
+                self.scene.name
             );
+            return Some(("scene.name", why));
         }
         if mamic_sim::AirGoals::from_name(&self.scene.air_goals).is_err() {
-            return bad(
-                "scene.air_goals",
-                format!("{:?} is not `half` or `always`", self.scene.air_goals),
-            );
-        }
-        let d = &self.ddpg;
-        if d.hidden_layers == 0 || d.hidden_units == 0 {
-            return bad(
-                "ddpg.hidden_layers",
-                "the networks need at least one hidden layer of at least one unit".into(),
-            );
-        }
-        if !(0.0..1.0).contains(&d.gamma) {
-            return bad("ddpg.gamma", format!("{} is not in [0, 1)", d.gamma));
-        }
-        if !(0.0..=1.0).contains(&d.polyak) {
-            return bad("ddpg.polyak", format!("{} is not in [0, 1]", d.polyak));
-        }
-        if d.batch_size == 0 {
-            return bad("ddpg.batch_size", "must be at least 1".into());
-        }
-        if !(d.actor_lr > 0.0 && d.critic_lr > 0.0) {
-            return bad("ddpg.actor_lr", "learning rates must be positive".into());
-        }
-        if self.replay.k < 0.0 || !self.replay.k.is_finite() {
-            return bad(
-                "replay.k",
-                format!("{} is not a non-negative number", self.replay.k),
-            );
-        }
-        if self.replay.buffer_size < mamic_sim::env::MAX_EPISODE_STEPS {
-            return bad(
-                "replay.buffer_size",
-                format!("{} cannot hold one episode", self.replay.buffer_size),
-            );
-        }
-        let e = &self.exploration;
-        if !(0.0..=1.0).contains(&e.random_eps) || e.noise_eps < 0.0 {
-            return bad(
-                "exploration.random_eps",
-                "random_eps must be in [0, 1] and noise_eps >= 0".into(),
-            );
-        }
-        let s = &self.schedule;
-        if s.cycles_per_epoch == 0 || s.episodes_per_worker == 0 {
-            return bad(
-                "schedule.cycles_per_epoch",
-                "cycles and episodes per worker must be at least 1".into(),
-            );
-        }
-        if self.run.workers == 0 {
-            return bad(
-                "run.workers",
-                "must be at least 1 (it is not taken from the core count: results depend on it)"
-                    .into(),
-            );
-        }
-        if self.run.torch_threads == 0 {
-            return bad("run.torch_threads", "must be at least 1".into());
+            let why = format!("{:?} is not `half` or `always`", self.scene.air_goals);
+            return Some(("scene.air_goals", why));
         }
         if parse_device(&self.run.device).is_none() {
-            return bad(
-                "run.device",
-                format!("{:?} is not `cpu`, `cuda` or `cuda:N`", self.run.device),
-            );
+            let why = format!("{:?} is not `cpu`, `cuda` or `cuda:N`", self.run.device);
+            return Some(("run.device", why));
+        }
+        let (d, r, n, e, s, run) = (
+            &self.ddpg,
+            &self.replay,
+            &self.normalizer,
+            &self.exploration,
+            &self.schedule,
+            &self.run,
+        );
+        let counts: [(&'static str, usize, usize, usize); 12] = [
+            ("ddpg.hidden_layers", d.hidden_layers, 1, 64),
+            ("ddpg.hidden_units", d.hidden_units, 1, 1 << 16),
+            ("ddpg.batch_size", d.batch_size, 1, 1 << 24),
+            (
+                "replay.buffer_size",
+                r.buffer_size,
+                mamic_sim::env::MAX_EPISODE_STEPS,
+                1 << 32,
+            ),
+            ("schedule.epochs", s.epochs, 1, 1 << 20),
+            ("schedule.cycles_per_epoch", s.cycles_per_epoch, 1, 1 << 20),
+            (
+                "schedule.episodes_per_worker",
+                s.episodes_per_worker,
+                1,
+                1 << 16,
+            ),
+            (
+                "schedule.updates_per_cycle",
+                s.updates_per_cycle,
+                1,
+                1 << 20,
+            ),
+            (
+                "schedule.test_episodes_per_worker",
+                s.test_episodes_per_worker,
+                1,
+                1 << 16,
+            ),
+            ("run.workers", run.workers, 1, 1 << 16),
+            ("run.torch_threads", run.torch_threads, 1, 1024),
+            // TOML integers are signed 64-bit: config.toml must be able to hold the seed.
+            (
+                "run.seed",
+                usize::try_from(run.seed).unwrap_or(usize::MAX),
+                0,
+                i64::MAX as usize,
+            ),
+        ];
+        for (field, value, lo, hi) in counts {
+            if value < lo || value > hi {
+                let why = match field {
+                    "run.workers" if value == 0 => {
+                        "must be at least 1 (it is not taken from the core count: results depend on it)".to_string()
+                    }
+                    "run.seed" => format!("{} is above 2^63 - 1, the largest integer a TOML file holds", run.seed),
+                    _ => format!("{value} is not in {lo}..={hi}"),
+                };
+                return Some((field, why));
+            }
+        }
+        // (field, value, lowest, highest, lowest allowed itself?)
+        let reals: [(&'static str, f64, f64, f64, bool); 11] = [
+            ("ddpg.actor_lr", d.actor_lr, 0.0, 1.0, false),
+            ("ddpg.critic_lr", d.critic_lr, 0.0, 1.0, false),
+            ("ddpg.gamma", d.gamma, 0.0, 1.0 - f64::EPSILON, true),
+            ("ddpg.polyak", d.polyak, 0.0, 1.0, true),
+            ("ddpg.action_l2", d.action_l2, 0.0, 1e6, true),
+            ("replay.k", r.k, 0.0, 1e6, true),
+            ("normalizer.clip_obs", n.clip_obs, 0.0, f64::MAX, false),
+            ("normalizer.eps", n.eps, 0.0, f64::MAX, false),
+            ("normalizer.clip", n.clip, 0.0, f64::MAX, false),
+            ("exploration.random_eps", e.random_eps, 0.0, 1.0, true),
+            ("exploration.noise_eps", e.noise_eps, 0.0, 1e6, true),
+        ];
+        for (field, value, lo, hi, lo_allowed) in reals {
+            let above_lo = if lo_allowed { value >= lo } else { value > lo };
+            if !(value.is_finite() && above_lo && value <= hi) {
+                let open = if lo_allowed { "[" } else { "(" };
+                let hi_text = if hi == f64::MAX {
+                    "inf)".to_string()
+                } else {
+                    format!("{hi}]")
+                };
+                return Some((
+                    field,
+                    format!("{value} is not a number in {open}{lo}, {hi_text}"),
+                ));
+            }
+        }
+        None
+    }
+
+    /// Refuses, before anything is allocated, a run whose buffers would not fit in the
+    /// memory this machine has free (`available_bytes`), saying how much it would need.
+    /// `observation_size` is the scene's. The estimate errs high; it is not a budget.
+    pub fn check_memory(&self, observation_size: usize, available_bytes: u64) -> Result<()> {
+        let need = self.memory_estimate(observation_size);
+        if need > available_bytes as f64 {
+            let gib = |b: f64| b / f64::from(1u32 << 30);
+            return Err(CoreError::TooLarge(format!(
+                    "this run would need about {:.1} GiB of memory (replay buffer, rollouts of {} workers, \
+                     networks of {} x {} units, batches of {}); {:.1} GiB are available",
+                    gib(need),
+                    self.run.workers,
+                    self.ddpg.hidden_layers,
+                    self.ddpg.hidden_units,
+                    self.ddpg.batch_size,
+                    gib(available_bytes as f64)
+            )));
         }
         Ok(())
+    }
+
+    /// Bytes the run's largest buffers take, roughly (from the sizes of the arrays).
+    fn memory_estimate(&self, observation_size: usize) -> f64 {
+        const GOAL: f64 = 3.0;
+        const ACTION: f64 = 4.0;
+        let steps = mamic_sim::env::MAX_EPISODE_STEPS as f64;
+        let obs = observation_size as f64;
+        // One transition as stored: observation f32, achieved and desired goal f64, action f32.
+        let transition = 4.0 * obs + 16.0 * GOAL + 4.0 * ACTION;
+        let replay = self.replay.buffer_size as f64 * transition;
+        let workers = self.run.workers as f64;
+        // Per worker: its world (measured about 0.1 MB), and each round's episodes held
+        // about three times over (the episodes, the relabelled batch, the buffer's copy).
+        let episodes = workers
+            * self
+                .schedule
+                .episodes_per_worker
+                .max(self.schedule.test_episodes_per_worker) as f64;
+        let rollouts = workers * 0.25e6 + 3.0 * episodes * (steps + 1.0) * transition;
+        let (layers, units) = (
+            self.ddpg.hidden_layers as f64,
+            self.ddpg.hidden_units as f64,
+        );
+        let input = obs + 2.0 * GOAL + ACTION;
+        let parameters = (input + units) * units + (layers - 1.0).max(0.0) * units * units;
+        // Four networks (actor, critic, their targets), Adam's two moments for two of them.
+        let networks = 4.0 * 8.0 * parameters;
+        // A batch's activations and gradients through both networks, several times over.
+        let batch = 16.0 * 4.0 * self.ddpg.batch_size as f64 * (layers * units + input);
+        replay + rollouts + networks + batch
     }
 
     /// The relabelled share of a batch (0 with plain DDPG).

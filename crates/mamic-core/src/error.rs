@@ -5,6 +5,9 @@ use std::path::PathBuf;
 pub enum CoreError {
     #[error("config {origin}: {message}")]
     Config { origin: String, message: String },
+    /// The run would not fit on this machine (memory); says what it would need.
+    #[error("too large for this machine: {0}")]
+    TooLarge(String),
     #[error("checkpoint {path}: {message}")]
     Checkpoint { path: PathBuf, message: String },
     #[error("{path}: {source}")]

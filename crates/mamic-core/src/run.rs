@@ -37,10 +37,50 @@ pub struct RunDir {
     pub path: PathBuf,
 }
 
+/// Every file a run directory holds (temporary files of their writers aside).
+const RUN_FILES: [&str; 5] = [
+    CONFIG_FILE,
+    METRICS_FILE,
+    CURVE_FILE,
+    LATEST_CHECKPOINT,
+    BEST_CHECKPOINT,
+];
+
 impl RunDir {
-    /// Creates the directory (and parents) for a new run.
+    /// Creates the directory (and parents) for a new run. An existing directory must be
+    /// empty: one that holds a run is continued with `--resume`, and anything else is not
+    /// ours to overwrite.
     pub fn create(path: &Path) -> Result<Self> {
+        Self::check_free(path)?;
         std::fs::create_dir_all(path).map_err(io_at(path))?;
+        Ok(RunDir {
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// Whether a new run may use `path`: absent, or an empty directory.
+    pub fn check_free(path: &Path) -> Result<()> {
+        if path.join(CONFIG_FILE).exists() {
+            return Err(CoreError::Invalid(format!(
+                "{} already holds a run: continue it with --resume {0}, or choose another --out",
+                path.display()
+            )));
+        }
+        if let Ok(mut entries) = std::fs::read_dir(path) {
+            if entries.next().is_some() {
+                return Err(CoreError::Invalid(format!(
+                    "{} is not empty and holds no mamic run (no {CONFIG_FILE}): nothing in it is overwritten; choose another --out",
+                    path.display()
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// An existing run directory, to continue; the temporary files a killed process left
+    /// in it are removed.
+    pub fn reopen(path: &Path) -> Result<Self> {
+        mamic_util::atomic::remove_stale_temp_files(path, &RUN_FILES).map_err(io_at(path))?;
         Ok(RunDir {
             path: path.to_path_buf(),
         })
@@ -100,29 +140,70 @@ pub fn train<E: GoalEnv>(
     Ok(())
 }
 
-/// Opens a run directory's latest checkpoint for resuming: its config, and the loaded
-/// checkpoint to hand to `Trainer::from_checkpoint` once the environments are built.
-pub fn open_for_resume(
-    dir: &Path,
-) -> Result<(TrainConfig, mamic_nn::checkpoint::Checkpoint, PathBuf)> {
+/// Where a resumed run starts.
+pub enum Resume {
+    /// From the latest checkpoint (its config, the loaded file, its path).
+    Checkpoint(TrainConfig, mamic_nn::checkpoint::Checkpoint, PathBuf),
+    /// From the start, with the directory's config.toml: the run was stopped before it
+    /// finished its first epoch, and starting it again gives the same run, bit for bit.
+    Start(TrainConfig),
+}
+
+/// Opens a run directory for resuming: its latest checkpoint, checked to be a latest
+/// checkpoint of this directory's run (its config is config.toml's), or, when the run
+/// never finished an epoch, its config.toml alone.
+pub fn open_for_resume(dir: &Path) -> Result<Resume> {
     if !dir.is_dir() {
         return Err(CoreError::Invalid(format!(
             "--resume {}: no such run directory",
             dir.display()
         )));
     }
+    let config_path = dir.join(CONFIG_FILE);
+    let recorded = match std::fs::read_to_string(&config_path) {
+        Ok(text) => Some(TrainConfig::from_toml(
+            &text,
+            &config_path.display().to_string(),
+        )?),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+        Err(e) => return Err(io_at(&config_path)(e)),
+    };
     let path = dir.join(LATEST_CHECKPOINT);
     if !path.exists() {
         refuse_old_checkpoints(dir)?;
-        return Err(CoreError::Checkpoint {
-            path,
-            message:
-                "missing: the run has not finished an epoch yet, so there is nothing to resume"
-                    .into(),
-        });
+        return match recorded {
+            Some(config) => {
+                config.validate(&config_path.display().to_string())?;
+                Ok(Resume::Start(config))
+            }
+            None => Err(CoreError::Invalid(format!(
+                "--resume {}: not a run directory (no {CONFIG_FILE}, no {LATEST_CHECKPOINT}): nothing to resume",
+                dir.display()
+            ))),
+        };
     }
     let (config, ck) = Trainer::<mamic_sim::FetchEnv>::config_of(&path)?;
-    Ok((config, ck, path))
+    if Trainer::<mamic_sim::FetchEnv>::kind_of(&ck, &path)? != CheckpointKind::Latest {
+        return Err(CoreError::Checkpoint {
+            path,
+            message: "is a best checkpoint (the policy alone, no replay buffer or optimiser): \
+                      it cannot be resumed; resume from the run's own latest checkpoint"
+                .into(),
+        });
+    }
+    if let Some(recorded) = recorded {
+        if recorded != config {
+            return Err(CoreError::Checkpoint {
+                path,
+                message: format!(
+                    "its config is not this directory's {CONFIG_FILE} (scene {:?} seed {} there, scene {:?} seed {} here): \
+                     it is another run's checkpoint",
+                    recorded.scene.name, recorded.run.seed, config.scene.name, config.run.seed
+                ),
+            });
+        }
+    }
+    Ok(Resume::Checkpoint(config, ck, path))
 }
 
 /// A run directory of an earlier mamic holds checkpoints in the old container: reading
@@ -163,12 +244,19 @@ pub fn checkpoint_path(target: &Path) -> Result<PathBuf> {
 
 /// Builds the rollout workers' environments of the config's scene, stepped on at most
 /// one thread per core (more threads than cores only take turns). Env results do not
-/// depend on the thread count.
-pub fn scene_envs(config: &TrainConfig) -> VecEnv {
+/// depend on the thread count. The config is validated first, and a run too large for
+/// the memory this machine has free is refused before anything is allocated.
+pub fn scene_envs(config: &TrainConfig) -> Result<VecEnv> {
+    config.validate("of the run")?;
+    let scene = config.scene_config();
+    let observation_size = mamic_sim::FetchEnv::observation_size_for(scene.kind);
+    if let Some(available) = mamic_util::available_memory_bytes() {
+        config.check_memory(observation_size, available)?;
+    }
     let workers = config.run.workers;
-    VecEnv::new(
-        &config.scene_config(),
+    Ok(VecEnv::new(
+        &scene,
         workers,
         workers.min(mamic_util::available_cores()),
-    )
+    ))
 }

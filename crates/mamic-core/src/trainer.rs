@@ -394,7 +394,23 @@ impl<E: GoalEnv> Trainer<E> {
     pub fn config_of(path: &Path) -> Result<(TrainConfig, Checkpoint)> {
         let ck = Checkpoint::load(path)?;
         let meta: TrainerMeta = ck.meta(path, TRAINER_PART)?;
+        // A checkpoint's config is input like any other: checked before anything uses it.
+        meta.config
+            .validate(&format!("{} (its config)", path.display()))?;
         Ok((meta.config, ck))
+    }
+
+    /// Which checkpoint `ck` is (read from its trainer entry).
+    pub fn kind_of(ck: &Checkpoint, path: &Path) -> Result<CheckpointKind> {
+        let meta: TrainerMeta = ck.meta(path, TRAINER_PART)?;
+        match meta.kind.as_str() {
+            "latest" => Ok(CheckpointKind::Latest),
+            "best" => Ok(CheckpointKind::Best),
+            other => Err(CoreError::Checkpoint {
+                path: path.into(),
+                message: format!("kind {other:?} is not `latest` or `best`"),
+            }),
+        }
     }
 
     /// Rebuilds a trainer from a checkpoint: the whole training state from a Latest one,

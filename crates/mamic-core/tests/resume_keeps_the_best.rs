@@ -92,7 +92,11 @@ fn a_kill_right_after_a_new_best_resumes_to_the_same_best_checkpoint() {
         }));
         assert!(died.is_err(), "the run stopped at epoch {kill_after}");
         drop(first);
-        let (resume_config, ck, path) = run::open_for_resume(&killed).unwrap();
+        let run::Resume::Checkpoint(resume_config, ck, path) =
+            run::open_for_resume(&killed).unwrap()
+        else {
+            panic!("the killed run has a latest checkpoint");
+        };
         assert_eq!(resume_config, config);
         let mut resumed = Trainer::from_checkpoint(&ck, &path, point_mass_envs(2)).unwrap();
         run::train(&mut resumed, &dir, &mut |_| {}).unwrap();

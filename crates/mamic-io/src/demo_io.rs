@@ -252,11 +252,82 @@ struct TakenStep {
 }
 
 /// Decodes every `/demo/step` message in file order.
+/// A chunk may claim at most this many times its compressed size once decompressed (our
+/// demos compress about 3-4x), and at most `MAX_CHUNK_BYTES`.
+const MAX_CHUNK_RATIO: u64 = 100;
+const MAX_CHUNK_BYTES: u64 = 1 << 32;
+
+/// Checks every chunk before mcap's reader streams it: its claimed size is plausible, it
+/// decompresses to exactly that size, and every record inside it fits in it. mcap 0.26's
+/// streaming reader reserves a chunk's claimed size, and a record's claimed length inside
+/// a chunk, before it checks them: a damaged file aborted the process on a failed
+/// allocation (found by tests/fuzz_demo_reader.rs). Here each chunk is decompressed into
+/// a buffer bounded by its checked size and its records are read from that buffer.
+fn check_chunks(path: &Path, bytes: &[u8]) -> Result<(), RecordError> {
+    let read_error = |cause| RecordError::McapRead {
+        path: path.to_path_buf(),
+        cause,
+    };
+    let damaged = |what: String| RecordError::Format {
+        path: path.to_path_buf(),
+        what: format!("{what}: the file is damaged"),
+    };
+    for record in mcap::read::LinearReader::new(bytes).map_err(read_error)? {
+        // A read error is reported by the message reader that follows, with its context
+        // (and the iterator may repeat it forever: stop here).
+        let Ok(record) = record else { break };
+        let mcap::records::Record::Chunk { header, data } = record else {
+            continue;
+        };
+        let limit = (header.compressed_size.saturating_mul(MAX_CHUNK_RATIO) + (1 << 20))
+            .min(MAX_CHUNK_BYTES);
+        if header.uncompressed_size > limit {
+            return Err(damaged(format!(
+                "a chunk claims {} bytes decompressed from {} (at most {limit})",
+                header.uncompressed_size, header.compressed_size
+            )));
+        }
+        let size = header.uncompressed_size as usize;
+        let decompressed = match header.compression.as_str() {
+            "" => data.to_vec(),
+            "zstd" => zstd::bulk::decompress(&data, size)
+                .map_err(|e| damaged(format!("a zstd chunk does not decompress ({e})")))?,
+            "lz4" => {
+                let mut out = Vec::with_capacity(size);
+                let decoder = lz4::Decoder::new(&data[..])
+                    .map_err(|e| damaged(format!("an lz4 chunk does not decompress ({e})")))?;
+                std::io::Read::read_to_end(
+                    &mut std::io::Read::take(decoder, size as u64 + 1),
+                    &mut out,
+                )
+                .map_err(|e| damaged(format!("an lz4 chunk does not decompress ({e})")))?;
+                out
+            }
+            other => {
+                return Err(damaged(format!(
+                    "a chunk has unknown compression {other:?}"
+                )))
+            }
+        };
+        if decompressed.len() != size {
+            return Err(damaged(format!(
+                "a chunk decompresses to {} bytes, not the {size} it claims",
+                decompressed.len()
+            )));
+        }
+        for inner in mcap::read::LinearReader::sans_magic(&decompressed) {
+            inner.map_err(read_error)?;
+        }
+    }
+    Ok(())
+}
+
 fn read_steps(path: &Path, bytes: &[u8]) -> Result<Vec<StepIn>, RecordError> {
     let mcap_error = |cause| RecordError::McapRead {
         path: path.to_path_buf(),
         cause,
     };
+    check_chunks(path, bytes)?;
     let mut steps = Vec::new();
     for message in mcap::MessageStream::new(bytes).map_err(mcap_error)? {
         let message = message.map_err(mcap_error)?;

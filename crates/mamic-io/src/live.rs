@@ -21,6 +21,9 @@ use crate::scene_messages::SceneChannels;
 pub const LIVE_HOST: &str = "127.0.0.1";
 /// Foxglove's usual WebSocket port.
 pub const DEFAULT_LIVE_PORT: u16 = 8765;
+/// How long a stopping view waits before it closes the connections: the SDK's shutdown
+/// drops messages still queued for a client, so without it the last frames can be lost.
+const LINGER: Duration = Duration::from_millis(250);
 
 /// The WebSocket server could not start.
 #[derive(Debug, thiserror::Error)]
@@ -110,13 +113,17 @@ impl LiveView {
         feed.channels.log(snapshot, time_ns)
     }
 
-    /// Shuts the server down, waiting until every client connection is closed.
+    /// Shuts the server down, waiting until every client connection is closed (after a
+    /// moment's linger, so that the frames just sent reach them).
     pub fn stop(mut self) {
         self.shut_down();
     }
 
     fn shut_down(&mut self) {
         if let Some(server) = self.server.take() {
+            if server.client_count() > 0 {
+                std::thread::sleep(LINGER);
+            }
             server.stop().wait_blocking();
         }
     }

@@ -87,13 +87,12 @@ impl McapOutput {
             cause,
         })?;
         // On an error, `pending` drops and removes the temporary file.
-        let writer =
-            write_options()
-                .create(BufWriter::new(file))
-                .map_err(|cause| RecordError::McapWrite {
-                    path: dest.to_path_buf(),
-                    cause,
-                })?;
+        let writer = write_options()
+            .create(BufWriter::new(file))
+            .map_err(|cause| RecordError::McapWrite {
+                path: dest.to_path_buf(),
+                cause,
+            })?;
         Ok(Self {
             writer: Some(writer),
             pending: Some(pending),
@@ -204,4 +203,3 @@ pub(crate) fn seconds_to_ns(seconds: f64) -> Option<u64> {
         .contains(&ns)
         .then_some(ns as u64)
 }
-

@@ -472,10 +472,7 @@ pub(crate) mod tests {
             .find(|t| t.child_frame_id == "object")
             .unwrap();
         assert_eq!(object_tf.parent_frame_id, WORLD_FRAME);
-        assert_eq!(
-            object_tf.translation.unwrap().x as f32,
-            1.3f32 + 0.01
-        );
+        assert_eq!(object_tf.translation.unwrap().x as f32, 1.3f32 + 0.01);
     }
 
     #[test]

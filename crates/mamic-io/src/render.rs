@@ -94,6 +94,25 @@ pub struct RenderOptions {
     pub camera: Camera,
 }
 
+/// The largest picture rendered: 8192 x 8192 pixels (its colour and depth buffers take
+/// about 0.5 GB); a larger request is an error, not an allocation that takes the machine.
+pub const MAX_PIXELS: u64 = 8192 * 8192;
+
+impl RenderOptions {
+    /// What is wrong with the picture size, if anything: a side of 0, or more than
+    /// [`MAX_PIXELS`] pixels.
+    pub fn size_problem(&self) -> Option<String> {
+        let (w, h) = (self.width, self.height);
+        if w == 0 || h == 0 {
+            return Some(format!("{w}x{h}: both sides must be at least 1 pixel"));
+        }
+        let pixels = u64::from(w) * u64::from(h);
+        (pixels > MAX_PIXELS).then(|| {
+            format!("{w}x{h} is {pixels} pixels; at most {MAX_PIXELS} (8192 x 8192) are rendered")
+        })
+    }
+}
+
 impl Default for RenderOptions {
     fn default() -> Self {
         RenderOptions {
@@ -131,12 +150,8 @@ impl RgbImage {
 pub enum RenderError {
     #[error("no frames to write to {}", path.display())]
     NoFrames { path: PathBuf },
-    #[error("cannot write a {width}x{height} picture to {}: both sides must be at least 1 pixel", path.display())]
-    EmptyImage {
-        path: PathBuf,
-        width: u32,
-        height: u32,
-    },
+    #[error("cannot write a picture to {}: {why}", path.display())]
+    BadSize { path: PathBuf, why: String },
     #[error("cannot write a {width}x{height} GIF to {}: GIF sides are at most 65535 pixels", path.display())]
     TooLargeForGif {
         path: PathBuf,
@@ -1602,14 +1617,13 @@ fn encode_png(out: &mut BufWriter<File>, image: &RgbImage) -> Result<(), png::En
 }
 
 fn check_size(path: &Path, options: &RenderOptions) -> Result<(), RenderError> {
-    if options.width == 0 || options.height == 0 {
-        return Err(RenderError::EmptyImage {
+    match options.size_problem() {
+        Some(why) => Err(RenderError::BadSize {
             path: path.into(),
-            width: options.width,
-            height: options.height,
-        });
+            why,
+        }),
+        None => Ok(()),
     }
-    Ok(())
 }
 
 /// Writes a file through `write`, so that `path` either keeps its old contents or gets the
@@ -2075,7 +2089,18 @@ mod tests {
             },
         )
         .unwrap_err();
-        assert!(matches!(err, RenderError::EmptyImage { .. }), "{err:?}");
+        assert!(matches!(err, RenderError::BadSize { .. }), "{err:?}");
+        // Too large is refused before anything is allocated (100000^2 pixels: 40 GB).
+        let huge = RenderOptions {
+            width: 100_000,
+            height: 100_000,
+            ..RenderOptions::default()
+        };
+        let err = write_png(&path, &sample_scene(), &huge)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("at most 67108864"), "{err}");
+        assert!(!path.exists());
         std::fs::remove_dir_all(path.parent().unwrap()).unwrap();
     }
 

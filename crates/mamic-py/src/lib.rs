@@ -122,15 +122,16 @@ impl PyEnv {
     #[new]
     #[pyo3(signature = (scene, air_goals = "half", width = 480, height = 360))]
     fn new(scene: &str, air_goals: &str, width: u32, height: u32) -> PyResult<Self> {
+        let render = RenderOptions {
+            width,
+            height,
+            ..RenderOptions::default()
+        };
+        if let Some(why) = render.size_problem() {
+            return Err(PyValueError::new_err(format!("render size {why}")));
+        }
         let env = FetchEnv::new(scene_config(scene, air_goals)?);
-        Ok(PyEnv {
-            env,
-            render: RenderOptions {
-                width,
-                height,
-                ..RenderOptions::default()
-            },
-        })
+        Ok(PyEnv { env, render })
     }
 
     fn info(&self) -> SceneInfo {

@@ -3,10 +3,10 @@
 //! They read only what a policy sees (the observation dict), so their trajectories are
 //! honest state-only demonstrations for the macro curriculum.
 use crate::env::{FetchEnv, GoalEnv, GoalObs, MAX_EPISODE_STEPS};
-use crate::world::ENV_DT;
 use crate::error::Result;
 use crate::scene::SceneKind;
 use crate::trajectory::Trajectory;
+use crate::world::ENV_DT;
 
 /// Speed of the gripper at |a| = 1 in steady motion (m/s): 0.032 m per 0.04 s step.
 const FULL_SPEED: f64 = 0.8;

@@ -16,6 +16,7 @@ pub mod expert;
 mod kinematics;
 pub mod scene;
 pub mod snapshot;
+pub mod soak;
 pub mod trajectory;
 pub mod vec_env;
 mod world;

@@ -147,18 +147,8 @@ fn push_travel(kind: SceneKind) -> f64 {
     let mut e = env(kind);
     let obs = e.reset(Some(2));
     let obj = obs.observation[3..6].to_vec();
-    let go = |e: &mut FetchEnv, target: [f64; 3], steps: usize| {
-        for _ in 0..steps {
-            let p = e.world().grip_position();
-            let a: Vec<f64> = (0..3)
-                .map(|i| ((target[i] - p[i]) * 20.0).clamp(-1.0, 1.0))
-                .chain([0.0])
-                .collect();
-            e.step(&a).unwrap();
-        }
-    };
-    go(&mut e, [obj[0] - 0.10, obj[1], obj[2] + 0.08], 20);
-    go(&mut e, [obj[0] - 0.10, obj[1], obj[2] - 0.01], 8);
+    drive_to(&mut e, [obj[0] - 0.10, obj[1], obj[2] + 0.08], 20);
+    drive_to(&mut e, [obj[0] - 0.10, obj[1], obj[2] - 0.01], 8);
     let start = e.observe().observation[3..6].to_vec();
     // Full speed along +x for 4 steps, then stop dead.
     for _ in 0..4 {
@@ -204,9 +194,14 @@ fn slide_stroke(steps: usize) -> (Vec<f64>, f64) {
     let (mut speeds, mut grip_peak) = (Vec::new(), 0.0f64);
     let mut previous = e.observe().observation;
     for t in 0..steps {
-        let a = if t < 5 { [1.0, 0.0, 0.0, 0.0] } else { [0.0; 4] };
+        let a = if t < 5 {
+            [1.0, 0.0, 0.0, 0.0]
+        } else {
+            [0.0; 4]
+        };
         let o = e.step(&a).unwrap().obs.observation;
-        let speed = |from: usize| (o[from] - previous[from]).hypot(o[from + 1] - previous[from + 1]) / 0.04;
+        let speed =
+            |from: usize| (o[from] - previous[from]).hypot(o[from + 1] - previous[from + 1]) / 0.04;
         grip_peak = grip_peak.max(speed(0));
         speeds.push(speed(3));
         previous = o;
@@ -220,19 +215,32 @@ fn a_stroke_launches_the_puck_faster_than_the_pusher_and_it_creeps_instead_of_st
     // above 0.3 m/s, 0.15 m/s^2 below 0.25 m/s, still creeping at 0.045 m/s at step 100.
     let (speeds, grip_peak) = slide_stroke(100);
     let launch = speeds.iter().cloned().fold(0.0, f64::max);
-    assert!(launch > 1.2 * grip_peak, "launch {launch} m/s, gripper {grip_peak} m/s");
+    assert!(
+        launch > 1.2 * grip_peak,
+        "launch {launch} m/s, gripper {grip_peak} m/s"
+    );
     let creep = speeds[90..].iter().sum::<f64>() / 10.0;
     assert!(creep > 0.02 && creep < 0.07, "creep {creep} m/s");
     // Braking while fast is Coulomb friction (mu about 0.09); while slow much weaker.
-    let fast: Vec<usize> = (5..speeds.len()).filter(|&i| speeds[i] > 0.4 && speeds[i] < 0.9).collect();
-    let slow: Vec<usize> = (5..speeds.len()).filter(|&i| speeds[i] > 0.08 && speeds[i] < 0.2).collect();
+    let fast: Vec<usize> = (5..speeds.len())
+        .filter(|&i| speeds[i] > 0.4 && speeds[i] < 0.9)
+        .collect();
+    let slow: Vec<usize> = (5..speeds.len())
+        .filter(|&i| speeds[i] > 0.08 && speeds[i] < 0.2)
+        .collect();
     let rate = |idx: &[usize]| {
         let (a, b) = (idx[0], idx[idx.len() - 1]);
         (speeds[a] - speeds[b]) / ((b - a) as f64 * 0.04)
     };
     let (fast_rate, slow_rate) = (rate(&fast), rate(&slow));
-    assert!((0.75..1.05).contains(&fast_rate), "fast braking {fast_rate} m/s^2");
-    assert!((0.1..0.2).contains(&slow_rate), "slow braking {slow_rate} m/s^2");
+    assert!(
+        (0.75..1.05).contains(&fast_rate),
+        "fast braking {fast_rate} m/s^2"
+    );
+    assert!(
+        (0.1..0.2).contains(&slow_rate),
+        "slow braking {slow_rate} m/s^2"
+    );
 }
 
 /// The block's yaw (rad) and its slide along the pusher (m) after 15 steps of pushing
@@ -263,7 +271,10 @@ fn a_block_pushed_off_centre_turns_and_slides_along_the_pusher() {
     assert!(yaw < -0.5, "yaw {yaw} rad");
     assert!(slide.abs() > 0.01, "slide along the pusher {slide} m");
     let (centred_yaw, _) = off_centre_push(0.0);
-    assert!(centred_yaw.abs() < 0.05, "a centred push turned the block by {centred_yaw} rad");
+    assert!(
+        centred_yaw.abs() < 0.05,
+        "a centred push turned the block by {centred_yaw} rad"
+    );
 }
 
 #[test]

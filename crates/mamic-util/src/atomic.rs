@@ -74,6 +74,37 @@ impl PendingFile {
     }
 }
 
+/// Removes the temporary files that writers of `dest_names` in `dir` left behind when
+/// their process was killed (`.<name>.<pid>.<n>.tmp`). Call it only while no other
+/// process writes there. Returns how many were removed.
+pub fn remove_stale_temp_files(dir: &Path, dest_names: &[&str]) -> io::Result<usize> {
+    let mut removed = 0;
+    for entry in std::fs::read_dir(dir)? {
+        let name = entry?.file_name();
+        let name = name.to_string_lossy();
+        let Some(inner) = name.strip_prefix('.').and_then(|n| n.strip_suffix(".tmp")) else {
+            continue;
+        };
+        let ours = dest_names.iter().any(|dest| {
+            inner
+                .strip_prefix(dest)
+                .and_then(|rest| rest.strip_prefix('.'))
+                .is_some_and(|ids| {
+                    let parts: Vec<&str> = ids.split('.').collect();
+                    parts.len() == 2
+                        && parts
+                            .iter()
+                            .all(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit()))
+                })
+        });
+        if ours {
+            std::fs::remove_file(dir.join(&*name))?;
+            removed += 1;
+        }
+    }
+    Ok(removed)
+}
+
 impl Drop for PendingFile {
     fn drop(&mut self) {
         if !self.temp.as_os_str().is_empty() {
@@ -103,6 +134,36 @@ pub fn write_bytes_atomically(path: &Path, bytes: &[u8]) -> io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn stale_temp_files_of_the_named_files_are_removed_and_nothing_else() {
+        let dir = std::env::temp_dir().join(format!("mamic-atomic-stale-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        for name in [
+            ".metrics.csv.123.0.tmp",
+            ".checkpoint_latest.safetensors.99.7.tmp",
+            ".notes.txt.1.2.tmp",
+            ".metrics.csv.tmp",
+            "metrics.csv",
+        ] {
+            std::fs::write(dir.join(name), b"x").unwrap();
+        }
+        let removed =
+            remove_stale_temp_files(&dir, &["metrics.csv", "checkpoint_latest.safetensors"])
+                .unwrap();
+        assert_eq!(removed, 2);
+        let mut left: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        left.sort();
+        assert_eq!(
+            left,
+            [".metrics.csv.tmp", ".notes.txt.1.2.tmp", "metrics.csv"]
+        );
+        std::fs::remove_dir_all(dir).unwrap();
+    }
 
     fn scratch(name: &str) -> PathBuf {
         let dir = std::env::temp_dir().join(format!("mamic-atomic-{}-{name}", std::process::id()));

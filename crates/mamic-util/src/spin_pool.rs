@@ -21,13 +21,6 @@ use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-/// The number of cores this process may use (1 if unknown): the default thread count.
-pub fn available_cores() -> usize {
-    std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1)
-}
-
 /// How long an idle worker keeps spinning for the next job before it parks. Long enough
 /// to bridge the gap between two steps of a rollout (the policy's forward pass), short
 /// enough that a finished rollout hands its cores back to the learner right away.
