@@ -11,6 +11,6 @@ cargo test --workspace --locked
 
 venv=.venv
 # Idempotent: pip skips what is already installed (torch is already there for SB3).
-"$venv/bin/pip" install --quiet --disable-pip-version-check pytest mcap safetensors gymnasium stable-baselines3 "maturin>=1.16,<2"
+"$venv/bin/pip" install --quiet --disable-pip-version-check pytest mcap mcap-protobuf-support safetensors gymnasium stable-baselines3 "maturin>=1.16,<2"
 VIRTUAL_ENV="$PWD/$venv" PATH="$PWD/$venv/bin:$PATH" maturin develop --quiet -m crates/mamic-py/Cargo.toml
 "$venv/bin/python" -m pytest -q tests/python
