@@ -76,14 +76,7 @@ fn gripper_tracks_its_target_like_fetch() {
     }
     // A point target is reached and held.
     let target = [1.30, 0.70, 0.60];
-    for _ in 0..30 {
-        let p = e.world().grip_position();
-        let a: Vec<f64> = (0..3)
-            .map(|i| ((target[i] - p[i]) * 20.0).clamp(-1.0, 1.0))
-            .chain([0.0])
-            .collect();
-        e.step(&a).unwrap();
-    }
+    drive_to(&mut e, target, 30);
     let p = e.world().grip_position();
     assert!(
         mamic_sim::env::goal_distance(p.as_slice(), &target) < 0.005,
