@@ -11,9 +11,10 @@
 use crate::arm_model::ArmModel;
 use crate::error::{Result, SimError};
 use crate::kinematics::{self, IkSettings};
+use crate::reach::{vertical_gripper, Reach};
 use crate::scene::{sample_reset, SceneConfig, SceneKind, SceneParams};
 use crate::snapshot::{SceneSnapshot, ShapeInstance, ShapeKind};
-use crate::world::{gripper_rotation, ObjectState, World, WorldState, ENV_DT, SUBSTEPS};
+use crate::world::{ObjectState, World, WorldState, ENV_DT, SUBSTEPS};
 use mamic_util::rng::Rng;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use std::sync::Arc;
@@ -147,51 +148,31 @@ pub fn validate_action(action: &[f64]) -> Result<[f64; ACTION_SIZE]> {
 pub struct Workspace {
     pub lo: [f64; 3],
     pub hi: [f64; 3],
-    /// Centre and radius of the sphere the wrist (above the grip point) must stay in.
-    pub reach_center: Vector3<f64>,
-    pub reach_radius: f64,
-    /// The wrist point's height above the grip point when the gripper points down.
-    pub wrist_height: f64,
+    /// What the arm reaches, tilting the gripper at the edge.
+    pub reach: Reach,
 }
 
 impl Workspace {
     fn for_scene(arm: &ArmModel, params: &SceneParams) -> Self {
         let b = params.base_position();
-        let base = nalgebra::Isometry3::translation(b[0], b[1], b[2]);
-        // Straight arm (all joints 0): pan, lift and wrist-flex joint positions give the reach.
-        let q0 = vec![0.0; arm.dof()];
-        let (frames, tip) = kinematics::forward(arm, &base, &q0);
-        let pan = frames[0].translation.vector;
-        let lift = frames[1].translation.vector;
-        let wrist = frames[frames.len() - 2].translation.vector;
-        let grip = tip.translation.vector + tip.rotation * arm.grip_site;
-        let lift_offset = (lift - pan).xy().norm();
         // The target may sit 5 mm below the height at which the fingertips touch the table, so
         // that the gripper rests pressed lightly on it, as Fetch's does.
         let lowest = params.table.top() + arm.fingertip_past_grip() - 0.005;
         Workspace {
             lo: [b[0] + 0.25, b[1] - 0.6, lowest],
             hi: [b[0] + 1.05, b[1] + 0.6, 0.95],
-            reach_center: Vector3::new(pan.x, pan.y, lift.z),
-            reach_radius: (wrist - lift).norm() + lift_offset - 0.01,
-            wrist_height: (grip - wrist).norm(),
+            reach: Reach::for_scene(arm, params),
         }
     }
 
     /// The nearest point to `p` inside the workspace.
     pub fn clamp(&self, p: Vector3<f64>) -> Vector3<f64> {
-        let mut q = Vector3::new(
+        let q = Vector3::new(
             p.x.clamp(self.lo[0], self.hi[0]),
             p.y.clamp(self.lo[1], self.hi[1]),
             p.z.clamp(self.lo[2], self.hi[2]),
         );
-        let wrist = q + Vector3::new(0.0, 0.0, self.wrist_height);
-        let d = wrist - self.reach_center;
-        if d.norm() > self.reach_radius {
-            q = self.reach_center + d * (self.reach_radius / d.norm())
-                - Vector3::new(0.0, 0.0, self.wrist_height);
-        }
-        q
+        self.reach.clamp(q)
     }
 }
 
@@ -250,18 +231,19 @@ impl FetchEnv {
         });
         let start = WorldState {
             gripper_position: tip.translation.vector,
+            gripper_rotation: vertical_gripper(),
             gripper_velocity: Vector3::zeros(),
             fingers: [0.0; 2],
             object,
             q: q0,
         };
-        let mut world = World::build(arm.clone(), params.clone(), &start);
+        let mut world = World::build(arm.clone(), params.clone(), &start).without_tilt();
         // Warm-up: Fetch moves the mocap (the gripper link) to grip + (-0.498, 0.005, -0.431 +
         // extra height), where grip is the grip point of the straight arm (gripper pointing
         // forward), and runs 10 env steps. Our gripper already points down, so the target
         // of our grip point is that mocap target plus the pointing-down grip offset.
         let fetch_grip = tip.translation.vector + tip.rotation * arm.grip_site;
-        let link_to_grip = gripper_rotation() * arm.grip_site;
+        let link_to_grip = vertical_gripper() * arm.grip_site;
         let mocap = fetch_grip + Vector3::new(-0.498, 0.005, -0.431 + params.gripper_extra_height);
         let target = workspace.clamp(mocap + link_to_grip);
         let ik = IkSettings::default();
@@ -485,12 +467,13 @@ impl GoalEnv for FetchEnv {
             obj.position.y = xy[1];
         }
         if let Some(start) = sample.gripper_start {
-            let link_to_grip = gripper_rotation() * self.arm.grip_site;
-            state.gripper_position = Vector3::from(start) - link_to_grip;
+            let start = Vector3::from(start);
+            state.gripper_rotation = self.workspace.reach.gripper_orientation(&start);
+            state.gripper_position = start - state.gripper_rotation * self.arm.grip_site;
             let base = *self.world.base();
             let target = nalgebra::Isometry3::from_parts(
                 nalgebra::Translation3::from(state.gripper_position),
-                gripper_rotation(),
+                state.gripper_rotation,
             );
             let settings = IkSettings {
                 max_iterations: 300,

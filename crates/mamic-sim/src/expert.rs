@@ -87,22 +87,6 @@ const FINGERTIP_HALF: [f64; 2] = [0.0135, 0.014];
 const BLOCK_HALF: f64 = 0.025;
 /// Gap left between fingertips and block when getting behind it.
 const PUSH_CLEARANCE: f64 = 0.01;
-/// The arm's reach at table height in the push scenes: a circle about the shoulder
-/// (robot base at x = 0.692, y = 0.744) that the grip point stays inside, less a margin.
-/// Objects near the far edge cannot be pushed straight back towards the robot.
-const PUSH_REACH_CENTER: [f64; 2] = [0.7246, 0.7441];
-const PUSH_REACH_RADIUS: f64 = 0.77;
-/// Largest angle between the contact face's push direction and the way the pusher
-/// moves: within the friction cone (friction 1, 45 degrees) with a margin, friction
-/// drags the block along.
-const MAX_DRAG_ANGLE: f64 = 0.6;
-/// Feed-forward action along the drag direction. Above 1, so that the drag runs at the
-/// gripper's top speed (the per-axis clip of the action scales it back): far-edge
-/// blocks are dragged for most of an episode, and at half speed push_far episodes ran
-/// out of steps. Success on seeds 0..199: push_far 0.945 at 0.5, 0.975 at 1.0, 0.995
-/// at 1.5, 0.985 at 2.0; push 0.980 at 0.5, 1.000 from 1.0.
-const DRAG_SPEED: f64 = 1.5;
-
 /// How far behind the object's centre the grip point must stand, pushing along `dir`,
 /// for the fingertips to clear the block (both are boxes, so it depends on the angle
 /// between `dir` and the block's faces; `yaw` is the block's rotation about z).
@@ -120,66 +104,6 @@ fn rotate(v: [f64; 2], angle: f64) -> [f64; 2] {
     [v[0] * c - v[1] * s, v[0] * s + v[1] * c]
 }
 
-fn reachable(p: [f64; 2]) -> bool {
-    (p[0] - PUSH_REACH_CENTER[0]).hypot(p[1] - PUSH_REACH_CENTER[1]) <= PUSH_REACH_RADIUS
-}
-
-/// The push line and the way to move along it: towards the goal, unless standing behind
-/// the object for that would take the grip point out of the arm's reach; then the
-/// nearest direction whose standing point is reachable, and a motion turned from it
-/// towards the goal as far as friction drags the block. That brings the object back
-/// into reach, and the line turns to the goal as it goes.
-fn push_directions(obj: V3, goal_dir: [f64; 2], yaw: f64) -> ([f64; 2], [f64; 2]) {
-    const STEP: f64 = 5.0 * std::f64::consts::PI / 180.0;
-    for k in 0..=18 {
-        for sign in [1.0, -1.0] {
-            let angle = sign * k as f64 * STEP;
-            let dir = rotate(goal_dir, angle);
-            let s = push_standoff(dir, yaw);
-            if reachable([obj[0] - dir[0] * s, obj[1] - dir[1] * s]) {
-                let back = -angle.clamp(-MAX_DRAG_ANGLE, MAX_DRAG_ANGLE);
-                return (dir, rotate(dir, back));
-            }
-            if k == 0 {
-                break;
-            }
-        }
-    }
-    (goal_dir, goal_dir)
-}
-
-/// Where to push the object next: the goal, when the arm can stand behind the object
-/// for that; otherwise (an object near the arm's far reach with its goal back towards
-/// the robot) a staging point along the reach's edge and inwards, reached by dragging
-/// the object sideways, from which the goal can be pushed to. The staging point moves
-/// with the object, so this is a feedback law: it turns into the goal as soon as the
-/// object is far enough in. Returns the direction and the point aimed at.
-fn push_aim(obj: V3, goal: V3, goal_dir: [f64; 2], yaw: f64) -> ([f64; 2], [f64; 2]) {
-    /// How far inside the reach the object must come: the standing distance and a margin.
-    const INSIDE: f64 = 0.06;
-    let s = push_standoff(goal_dir, yaw);
-    let to_center = [PUSH_REACH_CENTER[0] - obj[0], PUSH_REACH_CENTER[1] - obj[1]];
-    let from_center = to_center[0].hypot(to_center[1]);
-    let depth = from_center - (PUSH_REACH_RADIUS - INSIDE);
-    if reachable([obj[0] - goal_dir[0] * s, obj[1] - goal_dir[1] * s]) || depth <= 0.0 {
-        return (goal_dir, [goal[0], goal[1]]);
-    }
-    let inward = [to_center[0] / from_center, to_center[1] / from_center];
-    let mut tangent = [-inward[1], inward[0]];
-    if tangent[0] * goal_dir[0] + tangent[1] * goal_dir[1] < 0.0 {
-        tangent = [-tangent[0], -tangent[1]];
-    }
-    // Dragged at most MAX_DRAG_ANGLE off the sideways push; aim a little inside that.
-    let angle = 0.8 * MAX_DRAG_ANGLE;
-    let (sin, cos) = angle.sin_cos();
-    let dir = [
-        cos * tangent[0] + sin * inward[0],
-        cos * tangent[1] + sin * inward[1],
-    ];
-    let length = depth / sin + 0.02;
-    (dir, [obj[0] + dir[0] * length, obj[1] + dir[1] * length])
-}
-
 impl Expert for PushExpert {
     fn act(&mut self, obs: &GoalObs) -> [f64; 4] {
         let o = &obs.observation;
@@ -194,45 +118,29 @@ impl Expert for PushExpert {
         if dist < 0.01 {
             return toward(grip, V3::new(grip[0], grip[1], high), -1.0);
         }
-        let goal_dir = [to_goal[0] / dist, to_goal[1] / dist];
-        let (aim_dir, aim) = push_aim(obj, goal, goal_dir, yaw);
-        let (dir, motion) = push_directions(obj, aim_dir, yaw);
+        // The arm reaches behind every block of the push scenes, the gripper tilting at
+        // the far edge (reach.rs): the push line is always the line to the goal.
+        let dir = [to_goal[0] / dist, to_goal[1] / dist];
         let standoff = push_standoff(dir, yaw);
         let behind = V3::new(obj[0] - dir[0] * standoff, obj[1] - dir[1] * standoff, low);
         // Lateral offset of the grip point from the push line, and how far behind it is.
         let rel = [grip[0] - obj[0], grip[1] - obj[1]];
         let along = rel[0] * dir[0] + rel[1] * dir[1];
         let lateral = (rel[0] * dir[1] - rel[1] * dir[0]).abs();
-        let dragging = motion != dir;
-        // Dragging moves the grip off the push line until the block follows, so allow more.
-        let max_lateral = if dragging { 0.025 } else { 0.012 };
-        let in_line = lateral < max_lateral
-            && along < -0.02
-            && along > -standoff - 0.03
-            && grip[2] < obj[2] + 0.02;
-        if in_line && dragging {
-            // Press the fingertips on the face (push along the line until the grip is
-            // `press` behind the centre, deeper than touching) while moving along the
-            // drag direction; sideways, friction is to carry the block with the grip.
-            let press = standoff - PUSH_CLEARANCE - 0.01;
-            let push = ((-along - press) * GAIN).clamp(-1.0, 1.0);
-            let x = motion[0] * DRAG_SPEED + dir[0] * push;
-            let y = motion[1] * DRAG_SPEED + dir[1] * push;
-            return [
-                x.clamp(-1.0, 1.0),
-                y.clamp(-1.0, 1.0),
-                ((low - grip[2]) * GAIN).clamp(-1.0, 1.0),
-                -1.0,
-            ];
-        }
+        let in_line =
+            lateral < 0.012 && along < -0.02 && along > -standoff - 0.03 && grip[2] < obj[2] + 0.02;
         if in_line {
             // Push: aim past the object's centre, towards the point that puts it on the goal.
             let s = standoff - 0.01;
-            let push_to = V3::new(aim[0] - dir[0] * s, aim[1] - dir[1] * s, low);
+            let push_to = V3::new(goal[0] - dir[0] * s, goal[1] - dir[1] * s, low);
             let lat_fix = [obj[0] - dir[0] * (-along), obj[1] - dir[1] * (-along)];
             let mut a = toward(grip, push_to, -1.0);
-            a[0] = (a[0] + (lat_fix[0] - grip[0]) * GAIN).clamp(-1.0, 1.0);
-            a[1] = (a[1] + (lat_fix[1] - grip[1]) * GAIN).clamp(-1.0, 1.0);
+            let x = (push_to[0] - grip[0] + lat_fix[0] - grip[0]) * GAIN;
+            let y = (push_to[1] - grip[1] + lat_fix[1] - grip[1]) * GAIN;
+            // Scaled as a whole, not clipped per axis: a clipped push runs at 45 degrees
+            // off its line, and the block (which slides along the pusher) is lost.
+            let peak = x.abs().max(y.abs()).max(1.0);
+            (a[0], a[1]) = (x / peak, y / peak);
             return a;
         }
         let near_object = xy_dist(grip, obj) < standoff + 0.025;
@@ -276,10 +184,13 @@ enum SlidePhase {
 const PUCK_RADIUS: f64 = 0.025;
 /// Gap between fingertips and puck at the start of the push.
 const SLIDE_GAP: f64 = 0.003;
-/// The arm's reach at table height in the slide scenes (base at x = 0.337): a circle
-/// about the shoulder, less a margin. The push must end before it.
+/// Where the stroke must end: a circle about the shoulder (base at x = 0.337) inside
+/// which the gripper still points straight down. Beyond it the gripper tilts (reach.rs)
+/// and its fingertips meet the puck at an angle; letting the stroke run on to the edge
+/// of the reach (radius 0.85-1.0) changed the three slide scenes' success by -0.03 to
+/// +0.04 (seeds 0-199), so the stroke keeps to the vertical region.
 const SLIDE_REACH_CENTER: [f64; 2] = [0.3696, 0.7441];
-const SLIDE_REACH_RADIUS: f64 = 0.77;
+const SLIDE_STROKE_END_RADIUS: f64 = 0.77;
 /// Gain of the steering offset per step, per radian of missed direction, and its limit.
 const STEER_GAIN: f64 = 1.0;
 const MAX_STEER: f64 = 0.6;
@@ -368,7 +279,7 @@ impl SlideExpert {
         let seconds_left = MAX_EPISODE_STEPS.saturating_sub(self.steps) as f64 * ENV_DT;
         let needed = coasting_speed(dist - 0.01, seconds_left);
         let from_center = (grip[0] - SLIDE_REACH_CENTER[0]).hypot(grip[1] - SLIDE_REACH_CENTER[1]);
-        if v_along >= needed || from_center > SLIDE_REACH_RADIUS {
+        if v_along >= needed || from_center > SLIDE_STROKE_END_RADIUS {
             self.phase = SlidePhase::Released;
             return [0.0, 0.0, 0.0, -1.0];
         }

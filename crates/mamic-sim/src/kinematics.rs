@@ -163,7 +163,7 @@ mod tests {
         let rest = env.world().joint_angles().to_vec();
         let target = Isometry3::from_parts(
             Translation3::new(1.216, 0.834, 0.756),
-            crate::world::gripper_rotation(),
+            crate::reach::vertical_gripper(),
         );
         // As many iterations as a reset's solve gets (steps warm-start 30 at a time).
         let settings = IkSettings {

@@ -14,6 +14,7 @@ pub mod env;
 pub mod error;
 pub mod expert;
 mod kinematics;
+mod reach;
 pub mod scene;
 pub mod snapshot;
 pub mod soak;

@@ -18,6 +18,7 @@
 //!   solver is stable at this step for these masses, and it is 5x cheaper than 2 ms.
 use crate::arm_model::{ArmModel, LinkShape};
 use crate::kinematics::{self, IkSettings};
+use crate::reach::{vertical_gripper, Reach};
 use crate::scene::{ObjectShape, SceneParams};
 use crate::snapshot::{ShapeInstance, ShapeKind};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -33,6 +34,8 @@ pub const ENV_DT: f64 = PHYSICS_DT * SUBSTEPS as f64;
 /// Gripper tracking spring: natural frequency (rad/s) and damping ratio.
 const TRACK_OMEGA: f64 = 30.0;
 const TRACK_ZETA: f64 = 0.7;
+/// The most the gripper turns in one physics step (rad) towards the tilt it needs.
+const MAX_TURN: f64 = 0.05;
 /// Finger position motors: stiffness (N/m), damping (N s/m), force cap (N). A closed
 /// grip on the 5 cm block squeezes with 2000 x 0.025 = 50 N per finger, below the cap,
 /// so the centring term below keeps working while the block is held.
@@ -171,17 +174,13 @@ mod groups {
     }
 }
 
-/// The fixed orientation of the gripper link: 90 degrees about y, so that its x axis
-/// (the approach direction) points down, as Fetch's mocap quaternion (1, 0, 1, 0) does.
-pub fn gripper_rotation() -> UnitQuaternion<f64> {
-    UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2)
-}
-
 /// The state a world is rebuilt from at every reset.
 #[derive(Clone, Debug, PartialEq)]
 pub struct WorldState {
-    /// Gripper-link position and velocity.
+    /// Gripper-link position, orientation (`reach`: straight down but at the edge of the
+    /// reach) and velocity.
     pub gripper_position: Vector3<f64>,
+    pub gripper_rotation: UnitQuaternion<f64>,
     pub gripper_velocity: Vector3<f64>,
     /// Finger joint positions (right, left).
     pub fingers: [f64; 2],
@@ -222,6 +221,8 @@ pub struct World {
     finger_command: f64,
     /// The object's contact model (scenes with an object).
     object_contacts: Option<ObjectContacts>,
+    /// How the gripper tilts at the edge of the arm's reach; None holds it vertical.
+    reach: Option<Reach>,
 }
 
 fn v3(v: Vector3<f64>) -> Vector {
@@ -359,8 +360,10 @@ impl World {
             body
         });
 
-        let g_rot = gripper_rotation();
+        let g_rot = state.gripper_rotation;
         let gripper_pose = Isometry3::from_parts(Translation3::from(state.gripper_position), g_rot);
+        // Contacts never turn the gripper (its rotations are locked: infinite inertia);
+        // `physics_step` turns it, by its angular velocity, to the tilt its position needs.
         let gripper = physics.insert_body(
             RigidBodyBuilder::dynamic()
                 .pose(pose(&gripper_pose))
@@ -465,6 +468,7 @@ impl World {
             })
             .collect();
         let grip_target = state.gripper_position + g_rot * arm.grip_site;
+        let reach = Reach::for_scene(&arm, &params);
         World {
             physics,
             q_rest: state.q.clone(),
@@ -479,7 +483,16 @@ impl World {
             grip_target,
             finger_command: state.fingers[0].max(state.fingers[1]),
             object_contacts,
+            reach: Some(reach),
         }
+    }
+
+    /// Holds the gripper vertical wherever it is. For the warm-up only, which starts from
+    /// Fetch's straight arm with the gripper far outside the reach: tilting there would
+    /// leave the arm in another posture (upper arm rolled) at the end of the warm-up.
+    pub fn without_tilt(mut self) -> Self {
+        self.reach = None;
+        self
     }
 
     pub fn params(&self) -> &SceneParams {
@@ -502,7 +515,7 @@ impl World {
 
     /// The grip point offset from the gripper-link origin, in world coordinates.
     fn grip_offset(&self) -> Vector3<f64> {
-        gripper_rotation() * self.arm.grip_site
+        nrot(*self.body(self.gripper).rotation()) * self.arm.grip_site
     }
 
     fn body(&self, h: RigidBodyHandle) -> &RigidBody {
@@ -513,9 +526,11 @@ impl World {
     pub fn grip_position(&self) -> Vector3<f64> {
         nv(self.body(self.gripper).translation()) + self.grip_offset()
     }
-    /// Velocity of the grip point (m/s); the gripper does not rotate.
+    /// Velocity of the grip point (m/s).
     pub fn grip_velocity(&self) -> Vector3<f64> {
-        nv(self.body(self.gripper).linvel())
+        nv(self
+            .body(self.gripper)
+            .velocity_at_point(v3(self.grip_position())))
     }
     pub fn grip_target(&self) -> Vector3<f64> {
         self.grip_target
@@ -591,7 +606,24 @@ impl World {
         let accel = (self.grip_target - p) * (TRACK_OMEGA * TRACK_OMEGA)
             - v * (2.0 * TRACK_ZETA * TRACK_OMEGA);
         let v_new = v + accel * PHYSICS_DT;
-        self.physics.bodies[self.gripper].set_linvel(v3(v_new), true);
+        // Turn towards the tilt the grip point's position needs, about the grip point, so
+        // that turning does not move it. At most MAX_TURN per physics step: the tilt
+        // changes by about 0.1 rad per 3 cm step at full speed, well within it, and a
+        // faster turn would move the grip point (Rapier turns the body about its centre of
+        // mass by the angle, not by its first-order velocity).
+        let gripper = &mut self.physics.bodies[self.gripper];
+        let current = nrot(*gripper.rotation());
+        let wanted = self
+            .reach
+            .map_or_else(vertical_gripper, |reach| reach.gripper_orientation(&p));
+        let mut turn = (wanted * current.inverse()).scaled_axis();
+        if turn.norm() > MAX_TURN {
+            turn *= MAX_TURN / turn.norm();
+        }
+        let omega = turn / PHYSICS_DT;
+        let com = nv(gripper.center_of_mass());
+        gripper.set_angvel(v3(omega), true);
+        gripper.set_linvel(v3(v_new - omega.cross(&(p - com))), true);
         self.drive_fingers();
         match &self.object_contacts {
             Some(hooks) => self.physics.step_with_events(hooks, &()),
@@ -599,12 +631,19 @@ impl World {
         }
     }
 
+    /// How far (m) the arm's last link, as the joint angles place it, is from the gripper.
+    pub fn arm_link_error(&self) -> f64 {
+        let (_, tip) = kinematics::forward(&self.arm, &self.base, &self.q);
+        (tip.translation.vector - nv(self.body(self.gripper).translation())).norm()
+    }
+
     /// Places the arm's links on the gripper by inverse kinematics. Returns the IK's
     /// remaining position error (m).
     pub fn follow_gripper(&mut self, settings: &IkSettings) -> f64 {
+        let gripper = self.body(self.gripper);
         let target = Isometry3::from_parts(
-            Translation3::from(nv(self.body(self.gripper).translation())),
-            gripper_rotation(),
+            Translation3::from(nv(gripper.translation())),
+            nrot(*gripper.rotation()),
         );
         let err = kinematics::solve(
             &self.arm,
@@ -625,7 +664,8 @@ impl World {
     pub fn state(&self) -> WorldState {
         WorldState {
             gripper_position: nv(self.body(self.gripper).translation()),
-            gripper_velocity: self.grip_velocity(),
+            gripper_rotation: nrot(*self.body(self.gripper).rotation()),
+            gripper_velocity: nv(self.body(self.gripper).linvel()),
             fingers: self.fingers().0,
             object: self.object_state(),
             q: self.q.clone(),

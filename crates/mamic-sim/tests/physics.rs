@@ -340,3 +340,27 @@ fn receptor_activates_only_when_the_object_passes_through() {
         "no episode reached the target without the receptor: the check was not exercised"
     );
 }
+
+/// The reach of Fetch (docs/fidelity.md, "3. Reach"): driven along +x at table height,
+/// MuJoCo's gripper gets to x 1.743 on the push table and 1.389 on the slide table; a
+/// gripper held vertical stopped at 1.503 and 1.150 here. It now tilts at the edge of
+/// the arm's reach, and the arm's links stay on it there.
+#[test]
+fn the_gripper_tilts_to_reach_as_far_as_fetchs() {
+    for (kind, fetch_reach) in [(SceneKind::Push, 1.743), (SceneKind::Slide, 1.389)] {
+        let mut e = env(kind);
+        let obs = e.reset(Some(0));
+        let low = obs.observation[2];
+        drive_to(&mut e, [2.0, 0.75, low], 40);
+        let x = e.world().grip_position().x;
+        assert!(
+            (x - fetch_reach).abs() < 0.02,
+            "{kind:?}: reach x {x:.3}, Fetch {fetch_reach}"
+        );
+        let link_error = e.world().arm_link_error();
+        assert!(
+            link_error < 0.005,
+            "{kind:?}: the arm is {link_error} m off the gripper"
+        );
+    }
+}
