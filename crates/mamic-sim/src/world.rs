@@ -36,11 +36,29 @@ const TRACK_OMEGA: f64 = 30.0;
 const TRACK_ZETA: f64 = 0.7;
 /// The most the gripper turns in one physics step (rad) towards the tilt it needs.
 const MAX_TURN: f64 = 0.05;
-/// Finger position motors: stiffness (N/m), damping (N s/m), force cap (N). A closed
-/// grip on the 5 cm block squeezes with 2000 x 0.025 = 50 N per finger, below the cap,
-/// so the centring term below keeps working while the block is held.
-const FINGER_STIFFNESS: f32 = 2000.0;
-const FINGER_DAMPING: f32 = 60.0;
+/// Fetch's finger actuators, as MuJoCo runs them: a position servo of gain 30000 N/m on
+/// a joint with armature 100 kg and damping 1000 N s/m, so per unit of armature
+/// x'' = 300 (u - x) - 10 x', its control u = opening + a[3] kept in 0-0.2 (the joint's
+/// range is 0-0.05, so an opening finger is driven towards 0.2 and opens in 2 steps,
+/// a closing one towards 0 and closes in 3). Our fingers follow that response as a
+/// reference (`FingerReference`), by stiff motors on their true (light) bodies: a
+/// 100 kg finger squeezing a 2 kg block at MuJoCo's 750 N made Rapier's contacts slip
+/// (a held block slid 3 cm down the fingers during a lift).
+const FINGER_SERVO_GAIN: f64 = 300.0;
+const FINGER_SERVO_DAMPING: f64 = 10.0;
+const FINGER_CONTROL_MAX: f64 = 0.2;
+/// How far the reference may run ahead of a blocked finger (m): the squeeze on a held
+/// block, FINGER_STIFFNESS x this = 50 N per finger, as the grasp had before the
+/// reference (and below the force cap, so the centring term below keeps working).
+const FINGER_LEAD: f64 = 0.0025;
+/// Finger motors: stiffness (N/m), damping (N s/m), force cap (N), tracking the
+/// reference's position and rate on the 0.2 kg finger bodies. The damping, well above
+/// critical, makes the motor follow the reference's rate within a physics step: at 126
+/// (critical) the opening fingers' velocity observation was 0.59 of MuJoCo's, at 400
+/// 0.75, at 1000 0.85 (docs/fidelity.md). A stiffer spring (1e5) moved the fingers by
+/// position correction instead and lost held blocks.
+const FINGER_STIFFNESS: f32 = 20000.0;
+const FINGER_DAMPING: f32 = 1000.0;
 const FINGER_MAX_FORCE: f32 = 200.0;
 const FINGER_FRICTION: f32 = 1.0;
 const GRIPPER_FRICTION: f32 = 1.0;
@@ -201,6 +219,49 @@ pub struct ObjectState {
 struct Fingers {
     bodies: [RigidBodyHandle; 2],
     joints: [ImpulseJointHandle; 2],
+    /// Where Fetch's actuator would have the fingers now.
+    reference: FingerReference,
+}
+
+/// The opening (per finger, m) and its rate that Fetch's finger actuator would produce.
+#[derive(Clone, Copy, Debug)]
+struct FingerReference {
+    opening: f64,
+    rate: f64,
+}
+
+impl FingerReference {
+    /// One physics step of x'' = gain (u - x) - damping x' within the joint's range;
+    /// when the fingers are `blocked` (touching the object), held within FINGER_LEAD of
+    /// their mean opening `actual` (moving at `actual_rate`), as MuJoCo's blocked finger
+    /// stays where the object holds it.
+    fn step(
+        &mut self,
+        control: f64,
+        range: (f64, f64),
+        blocked: bool,
+        actual: f64,
+        actual_rate: f64,
+    ) {
+        // In 1 ms steps, as MuJoCo's 2 ms ones: a 10 ms Euler step of this response
+        // opens the fingers 25 % faster than it.
+        const SPLIT: usize = 10;
+        let dt = PHYSICS_DT / SPLIT as f64;
+        for _ in 0..SPLIT {
+            let accel =
+                FINGER_SERVO_GAIN * (control - self.opening) - FINGER_SERVO_DAMPING * self.rate;
+            self.rate += accel * dt;
+            self.opening += self.rate * dt;
+            if self.opening <= range.0 || self.opening >= range.1 {
+                self.opening = self.opening.clamp(range.0, range.1);
+                self.rate = 0.0;
+            }
+        }
+        if blocked && (self.opening - actual).abs() > FINGER_LEAD {
+            self.opening = actual + FINGER_LEAD.copysign(self.opening - actual);
+            self.rate = actual_rate;
+        }
+    }
 }
 
 /// One scene's physics.
@@ -438,6 +499,10 @@ impl World {
             Some(Fingers {
                 bodies: [bodies[0], bodies[1]],
                 joints: [joints[0], joints[1]],
+                reference: FingerReference {
+                    opening: 0.5 * (state.fingers[0] + state.fingers[1]),
+                    rate: 0.0,
+                },
             })
         };
 
@@ -574,24 +639,52 @@ impl World {
         self.grip_target = grip_target;
         if let Some(target) = finger_target {
             let model = &self.arm.fingers[0];
-            self.finger_command = target.clamp(model.lower, model.upper);
+            self.finger_command = target.clamp(model.lower, FINGER_CONTROL_MAX);
         }
     }
 
-    /// Drives the fingers towards the commanded opening, and towards each other's mirror
+    /// Whether either finger is in contact with the object.
+    fn fingers_touch_the_object(&self) -> bool {
+        let (Some(f), Some(hooks)) = (&self.fingers, &self.object_contacts) else {
+            return false;
+        };
+        f.bodies.iter().any(|&finger| {
+            self.body(finger).colliders().iter().any(|&collider| {
+                self.physics
+                    .narrow_phase
+                    .contact_pair(collider, hooks.object)
+                    .is_some_and(|pair| pair.has_any_active_contact())
+            })
+        })
+    }
+
+    /// Drives the fingers along the actuator's reference, and towards each other's mirror
     /// image: a parallel gripper's fingers are coupled, so a held block stays centred
     /// instead of sliding along the closing axis when the gripper accelerates sideways.
     fn drive_fingers(&mut self) {
-        let Some(f) = &self.fingers else { return };
+        let (q, qd) = self.fingers();
+        let model = &self.arm.fingers[0];
+        let range = (model.lower, model.upper);
+        let control = self.finger_command;
+        let blocked = self.fingers_touch_the_object();
+        let Some(f) = &mut self.fingers else { return };
+        let mean = 0.5 * (q[0] + q[1]);
+        let start = f.reference.opening;
+        f.reference
+            .step(control, range, blocked, mean, 0.5 * (qd[0] + qd[1]));
+        // The motor corrects the error from where the reference was at the start of
+        // this step and moves at the reference's mean rate over the step: aiming at its
+        // end position and its end rate would count the step's motion twice.
+        let rate = (f.reference.opening - start) / PHYSICS_DT;
         let joints = f.joints;
-        let (q, _) = self.fingers();
         for i in 0..2 {
             let mirror_error = 0.5 * (q[i] - q[1 - i]);
-            let target = (self.finger_command - mirror_error) as f32;
+            let target = (start - mirror_error) as f32;
             if let Some(joint) = self.physics.impulse_joints.get_mut(joints[i], true) {
-                joint.data.set_motor_position(
+                joint.data.set_motor(
                     JointAxis::LinX,
                     target,
+                    rate as f32,
                     FINGER_STIFFNESS,
                     FINGER_DAMPING,
                 );

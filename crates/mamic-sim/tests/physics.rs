@@ -364,3 +364,46 @@ fn the_gripper_tilts_to_reach_as_far_as_fetchs() {
         );
     }
 }
+
+/// Fetch's finger actuator (docs/fidelity.md, "5. Fingers"): MuJoCo's fingers open in 2
+/// steps and close in 3 (95 % of the way), and the finger-velocity observation while
+/// opening peaks at 0.14 m/step (r + l). Ours opened in 3 with a peak of 0.04 before
+/// they followed the actuator's response.
+#[test]
+fn the_fingers_open_in_two_steps_and_close_in_three_like_fetchs() {
+    let mut e = env(SceneKind::PickAndPlace);
+    let obs = e.reset(Some(0));
+    let hold = obs.observation[..3].to_vec();
+    let mut step = |e: &mut FetchEnv, fingers: f64| {
+        let p = e.world().grip_position();
+        let a: Vec<f64> = (0..3)
+            .map(|i| ((hold[i] - p[i]) * 20.0).clamp(-1.0, 1.0))
+            .chain([fingers])
+            .collect();
+        e.step(&a).unwrap().obs.observation
+    };
+    for _ in 0..6 {
+        step(&mut e, -1.0);
+    }
+    for (fingers, steps_wanted) in [(1.0, 2), (-1.0, 3)] {
+        let o = e.observe().observation;
+        let mut widths = vec![o[9] + o[10]];
+        let mut peak: f64 = 0.0;
+        for _ in 0..10 {
+            let o = step(&mut e, fingers);
+            widths.push(o[9] + o[10]);
+            peak = peak.max((o[23] + o[24]).abs());
+        }
+        let goal = widths[0] + 0.95 * (widths[10] - widths[0]);
+        let steps = (1..=10)
+            .find(|&i| (widths[i] - goal) * fingers >= 0.0)
+            .unwrap();
+        assert_eq!(steps, steps_wanted, "a3 = {fingers}: widths {widths:?}");
+        if fingers > 0.0 {
+            assert!(
+                (peak / 0.1408 - 1.0).abs() < 0.2,
+                "velocity obs peak {peak}"
+            );
+        }
+    }
+}
