@@ -138,3 +138,45 @@ def test_vector_env_steps_in_batch_and_autoresets():
     again = mamic.make_vec("push", n, threads=1)
     obs2, _ = again.reset(seed=5)
     assert np.array_equal(obs2["observation"], first)
+
+
+def test_a_bad_seed_is_gymnasium_s_error_in_the_single_and_the_vector_env():
+    # The vector env raised OverflowError for -1 (and took 1.5 as 1); the single env
+    # raises gymnasium's error, as gymnasium's own seeding (np_random) does.
+    for env in (gym.make("mamic/Push-v0"), mamic.make_vec("push", 2, threads=1)):
+        for seed, message in [
+            (-1, "greater or equal to zero, actual value: -1"),
+            (1.5, "must be a python integer"),
+            (2**64, r"below 2\*\*64"),
+        ]:
+            with pytest.raises(gym.error.Error, match=message):
+                env.reset(seed=seed)
+        env.reset(seed=2**64 - 1)  # the largest seed is taken
+    with pytest.raises(gym.error.Error, match="greater or equal to zero"):
+        mamic.make_vec("push", 2, threads=1, seed=-3).reset()
+
+
+def test_complex_actions_are_refused_naming_the_action():
+    # numpy complex arrays were cast to float, dropping their imaginary parts unseen.
+    env = gym.make("mamic/Push-v0").unwrapped
+    env.reset(seed=0)
+    for action, got in [
+        (np.array([0.1j, 0, 0, 0]), "complex128"),
+        (np.zeros(4, dtype=np.complex64), "complex64"),
+        ([0.0, np.complex128(0.5), 0.0, 0.0], "an element of type complex128"),
+        ([0.0, 0.5j, 0.0, 0.0], "an element of type complex"),
+        (np.array([0.0, np.complex64(1), 0.0, 0.0], dtype=object), "an element of type complex64"),
+    ]:
+        with pytest.raises(ValueError, match=rf"action must be real: a float32 or float64 array of shape \(4,\); got {got}$"):
+            env.step(action)
+    env.step(np.zeros(4, dtype=np.float32))  # still steps
+    n = 2
+    venv = mamic.make_vec("push", n, threads=1)
+    venv.reset(seed=0)
+    for actions, got in [
+        (np.zeros((n, 4), dtype=np.complex128), "complex128"),
+        (np.array([[0, 0, 0, 0], [0, 1j, 0, 0]], dtype=object), "an element of type complex"),
+    ]:
+        with pytest.raises(ValueError, match=rf"actions must be real: a float32 or float64 array of shape \(2, 4\); got {got}$"):
+            venv.step(actions)
+    venv.step(np.zeros((n, 4), dtype=np.float32))

@@ -65,3 +65,104 @@ def test_trainer_errors_are_raised_with_the_trainer_s_message(tmp_path):
         mamic.load(tmp_path)
     with pytest.raises(RuntimeError, match="no checkpoint"):
         mamic.evaluate(tmp_path)
+
+
+def _rewrite_checkpoint(path, change):
+    """Rewrites a checkpoint after `change(meta, tensors)` edits its parsed metadata and
+    its arrays, with a valid sha256 entry, computed as the Rust writer does: every
+    other metadata entry in key order (key, NUL, value, NUL), then every tensor in name
+    order (name, NUL, its raw little-endian data)."""
+    import hashlib
+    import json
+
+    import safetensors
+    import safetensors.numpy
+
+    data = path.read_bytes()
+    tensors = dict(safetensors.numpy.load(data))
+    with safetensors.safe_open(str(path), framework="np") as f:
+        raw = dict(f.metadata())
+    meta = {key: json.loads(value) for key, value in raw.items() if key not in ("format", "sha256")}
+    change(meta, tensors)
+    metadata = {key: json.dumps(value) for key, value in meta.items()}
+    metadata["format"] = raw["format"]
+    digest = hashlib.sha256()
+    for key in sorted(metadata):
+        digest.update(key.encode() + b"\0" + metadata[key].encode() + b"\0")
+    for name in sorted(tensors):
+        digest.update(name.encode() + b"\0" + np.ascontiguousarray(tensors[name]).tobytes())
+    metadata["sha256"] = digest.hexdigest()
+    path.write_bytes(safetensors.numpy.save(tensors, metadata=metadata))
+
+
+def test_a_checkpoint_whose_arrays_disagree_with_its_config_is_refused_naming_the_array(tmp_path):
+    out = tmp_path / "run"
+    mamic.train("reach", epochs=1, seed=1, workers=1, out=out, overrides={"schedule.cycles_per_epoch": 1, "schedule.test_episodes_per_worker": 1})
+    best = out / "checkpoint_best.safetensors"
+    original = best.read_bytes()
+    mamic.load(out)  # the real file loads
+
+    def longer_mean(meta, tensors):  # push's 25 observation values where reach has 10
+        tensors["agent.obs_normalizer.mean"] = np.resize(tensors["agent.obs_normalizer.mean"], 25)
+
+    def wider_actor(meta, tensors):
+        tensors["agent.actor.0.weight"] = tensors["agent.actor.0.weight"].reshape(128, 26)
+
+    def another_clip(meta, tensors):
+        meta["agent.goal_normalizer"]["clip_obs"] = 5.0
+
+    def one_layer_more(meta, tensors):
+        tensors["agent.actor.4.weight"] = np.zeros((4, 4), dtype=np.float32)
+
+    for change, message in [
+        (longer_mean, "tensor `agent.obs_normalizer.mean` has 25 values; the config's scene needs 10"),
+        (wider_actor, r"tensor `agent.actor.0.weight` has shape \[128, 26\] \(3328 values\); the config's network needs \[256, 13\]"),
+        (another_clip, "metadata `agent.goal_normalizer`: clip_obs 5.0, but the config's normalizer.clip_obs is 200.0"),
+        (one_layer_more, r"tensor `agent.actor.4.weight` is one layer more than the config's network has \(3 hidden\)"),
+    ]:
+        best.write_bytes(original)
+        _rewrite_checkpoint(best, change)
+        with pytest.raises(ValueError, match="checkpoint_best.safetensors: " + message):
+            mamic.load(out)
+    # The Rust reader (`mamic eval`, through mamic.evaluate) refuses the same file.
+    best.write_bytes(original)
+    _rewrite_checkpoint(best, longer_mean)
+    with pytest.raises(RuntimeError, match="checkpoint_best.safetensors: tensor `agent.obs_normalizer.mean` has 25 values; the config's scene needs 10"):
+        mamic.evaluate(out, episodes=1)
+
+
+def test_a_failing_trainer_raises_its_error_not_its_last_stderr_line(tmp_path, monkeypatch):
+    # Inputs the binary refuses: its argument parser's error (its last stderr line is
+    # "For more information, try '--help'."), and a config value out of range.
+    for kwargs, message in [
+        ({"seed": -1}, "^unexpected argument '-1' found$"),
+        ({"epochs": 1.5}, "^invalid value '1.5' for '--epochs <EPOCHS>'"),
+        ({"overrides": {"ddpg.gamma": 3.0}}, r"^config --set ddpg.gamma=3.0: field `ddpg.gamma`: 3 is not a number in \[0, "),
+    ]:
+        with pytest.raises(RuntimeError, match=message):
+            mamic.train("reach", out=tmp_path / "never", **kwargs)
+    assert not (tmp_path / "never").exists()
+    # A panic (none is known to be reachable; this is its stderr, backtrace on, as Rust
+    # prints it): the panic's message and place, not the backtrace's note.
+    fake = tmp_path / "mamic"
+    fake.write_text(
+        "#!/bin/sh\n"
+        "cat >&2 <<'END'\n"
+        "thread 'main' (4242) panicked at crates/mamic-core/src/replay.rs:170:13:\n"
+        "assertion `left == right` failed: episode length differs from the buffer's horizon\n"
+        "  left: 200\n"
+        " right: 160\n"
+        "stack backtrace:\n"
+        "   0: __rustc::rust_begin_unwind\n"
+        "note: Some details are omitted, run with `RUST_BACKTRACE=full` for a verbose backtrace.\n"
+        "END\n"
+        "exit 101\n"
+    )
+    fake.chmod(0o755)
+    monkeypatch.setenv("MAMIC_BIN", str(fake))
+    with pytest.raises(RuntimeError) as raised:
+        mamic.train("reach", out=tmp_path / "never")
+    assert str(raised.value) == (
+        "mamic train panicked at crates/mamic-core/src/replay.rs:170:13: assertion `left == right` failed: "
+        "episode length differs from the buffer's horizon left: 200 right: 160"
+    )

@@ -286,3 +286,50 @@ fn a_directory_without_config_is_not_free_and_resume_refuses_foreign_checkpoints
     );
     std::fs::remove_dir_all(dir).ok();
 }
+
+#[test]
+fn a_checkpoint_whose_arrays_disagree_with_its_config_is_refused_by_eval_and_resume() {
+    use mamic_nn::checkpoint::{Array, Checkpoint};
+    let dir = scratch("disagrees");
+    let run = dir.join("run");
+    run_ok(&tiny_reach(&run));
+    // Reach observes 10 numbers; a normaliser of 25 (push's), saved through the
+    // checkpoint API so that its sha256 entry is valid.
+    let name = "agent.obs_normalizer.mean";
+    for file in [
+        "checkpoint_latest.safetensors",
+        "checkpoint_best.safetensors",
+    ] {
+        let path = run.join(file);
+        let mut ck = Checkpoint::load(&path).unwrap();
+        let mut mean = ck.f64(&path, name).unwrap().to_vec();
+        mean.resize(25, 0.0);
+        ck.remove(name).unwrap();
+        ck.put_flat(name, Array::F64(mean));
+        ck.save(&path).unwrap();
+    }
+    let metrics = std::fs::read(run.join("metrics.csv")).unwrap();
+    let wants = format!("tensor `{name}` has 25 values; the config's scene needs 10");
+    for (args, file) in [
+        (
+            vec!["eval", run.to_str().unwrap(), "--episodes", "1"],
+            "checkpoint_best.safetensors",
+        ),
+        (
+            vec!["train", "--resume", run.to_str().unwrap()],
+            "checkpoint_latest.safetensors",
+        ),
+    ] {
+        let err = refused(&mamic(&args));
+        assert!(
+            err.contains(file) && err.contains(&wants),
+            "{args:?}: {err}"
+        );
+    }
+    assert_eq!(
+        std::fs::read(run.join("metrics.csv")).unwrap(),
+        metrics,
+        "the refused resume wrote nothing"
+    );
+    std::fs::remove_dir_all(dir).ok();
+}

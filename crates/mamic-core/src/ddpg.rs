@@ -191,8 +191,11 @@ impl Ddpg {
             net.load_from(checkpoint, &name(part), path)?;
         }
         let (obs, goals) = (name("obs_normalizer"), name("goal_normalizer"));
-        self.obs_normalizer = Normalizer::load_from(checkpoint, &obs, self.obs_size, path)?;
-        self.goal_normalizer = Normalizer::load_from(checkpoint, &goals, GOAL_SIZE, path)?;
+        let (obs_norm, goal_norm) = (&self.obs_normalizer, &self.goal_normalizer);
+        let obs_norm =
+            Normalizer::load_from(checkpoint, &obs, obs_norm, "the config's scene", path)?;
+        let goal_norm = Normalizer::load_from(checkpoint, &goals, goal_norm, "a goal", path)?;
+        (self.obs_normalizer, self.goal_normalizer) = (obs_norm, goal_norm);
         if training_state {
             self.actor_optimizer
                 .load_from(checkpoint, &name("actor_adam"), path)?;

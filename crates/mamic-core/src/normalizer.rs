@@ -106,11 +106,15 @@ impl Normalizer {
         );
     }
 
-    /// Loads what `save_into` saved; the size must be `size`.
+    /// Loads what `save_into` saved into a normaliser like `fresh` (the one the config
+    /// makes): its size, which `needs` needs ("the config's scene"), and its settings
+    /// must be the file's. A file whose statistics disagree with its own config is
+    /// refused here, naming the tensor or the setting.
     pub fn load_from(
         checkpoint: &Checkpoint,
         prefix: &str,
-        size: usize,
+        fresh: &Normalizer,
+        needs: &str,
         path: &Path,
     ) -> std::result::Result<Self, CheckpointError> {
         #[derive(Deserialize)]
@@ -122,18 +126,30 @@ impl Normalizer {
             count: f64,
         }
         let meta: Meta = checkpoint.meta(path, prefix)?;
-        let vector = |name: &str| -> std::result::Result<Vec<f64>, CheckpointError> {
-            let v = checkpoint.f64(path, &format!("{prefix}.{name}"))?;
-            if v.len() != size || meta.size != size {
-                return Err(CheckpointError {
-                    path: path.into(),
-                    message: format!(
-                        "`{prefix}.{name}` has {} values; the scene's {prefix} has {size}",
-                        v.len()
-                    ),
-                });
+        let size = fresh.size;
+        let bad = |message: String| CheckpointError {
+            path: path.into(),
+            message: format!("metadata `{prefix}`: {message}"),
+        };
+        if meta.size != size {
+            return Err(bad(format!("size {}; {needs} needs {size}", meta.size)));
+        }
+        // Bit for bit: the file's settings are its config's, parsed from the same JSON.
+        for (setting, theirs, ours) in [
+            ("eps", meta.eps, fresh.eps),
+            ("clip", meta.clip, fresh.clip),
+            ("clip_obs", meta.clip_obs, fresh.clip_obs),
+        ] {
+            if theirs.to_bits() != ours.to_bits() {
+                return Err(bad(format!(
+                    "{setting} {theirs}, but the config's normalizer.{setting} is {ours}"
+                )));
             }
-            Ok(v.to_vec())
+        }
+        let vector = |name: &str| -> std::result::Result<Vec<f64>, CheckpointError> {
+            let name = format!("{prefix}.{name}");
+            checkpoint.check_shape(path, &name, &[size], needs)?;
+            Ok(checkpoint.f64(path, &name)?.to_vec())
         };
         Ok(Normalizer {
             size,

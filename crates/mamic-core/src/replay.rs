@@ -262,36 +262,76 @@ impl ReplayBuffer {
         );
     }
 
-    /// Rebuilds a buffer saved by `save_into`, checking every array's length.
+    /// Rebuilds a buffer saved by `save_into` into one like `fresh` (the empty buffer the
+    /// config and the scene make): its capacity, horizon and observation size must be
+    /// the file's, and every array must have the shape they and the stored episode count
+    /// give. `flags_needed`: whether the scene's reward needs activation flags. A file
+    /// whose arrays disagree with its own config is refused here, naming what differs.
     pub fn load_from(
         checkpoint: &Checkpoint,
         prefix: &str,
+        fresh: &ReplayBuffer,
+        flags_needed: bool,
         path: &Path,
     ) -> crate::error::Result<Self> {
         let name = |part: &str| format!("{prefix}.{part}");
         let meta: BufferMeta = checkpoint.meta(path, prefix)?;
-        let buffer = ReplayBuffer {
+        let bad = |message: String| crate::error::CoreError::Checkpoint {
+            path: path.into(),
+            message: format!("metadata `{prefix}`: {message}"),
+        };
+        let want = fresh.meta;
+        if meta.obs_size != want.obs_size {
+            return Err(bad(format!(
+                "observations of {} values; the config's scene needs {}",
+                meta.obs_size, want.obs_size
+            )));
+        }
+        if meta.horizon != want.horizon {
+            return Err(bad(format!(
+                "episodes of {} steps; the config's scene has {}",
+                meta.horizon, want.horizon
+            )));
+        }
+        if meta.capacity != want.capacity {
+            return Err(bad(format!(
+                "room for {} episodes; the config's replay.buffer_size gives {}",
+                meta.capacity, want.capacity
+            )));
+        }
+        if meta.len > meta.capacity || (meta.len as u64) > meta.stored_total {
+            return Err(bad(format!(
+                "{} episodes held, {} ever stored, room for {}",
+                meta.len, meta.stored_total, meta.capacity
+            )));
+        }
+        if meta.stored_total > 0 && meta.has_flags != flags_needed {
+            return Err(bad(if flags_needed {
+                "episodes without activation flags; the config's scene needs them".into()
+            } else {
+                "episodes with activation flags; the config's scene has none".into()
+            }));
+        }
+        let (n, h, o) = (meta.len, meta.horizon, meta.obs_size);
+        let flag_rows = if meta.has_flags { n } else { 0 };
+        let needs = format!("storing {n} episodes of the config's scene");
+        for (part, shape) in [
+            ("obs", vec![n, h + 1, o]),
+            ("achieved", vec![n, h + 1, GOAL_SIZE]),
+            ("goals", vec![n, GOAL_SIZE]),
+            ("actions", vec![n, h, ACTION_SIZE]),
+            ("flags", vec![flag_rows, h + 1]),
+        ] {
+            checkpoint.check_shape(path, &name(part), &shape, &needs)?;
+        }
+        Ok(ReplayBuffer {
             meta,
             obs: checkpoint.f32(path, &name("obs"))?.to_vec(),
             achieved: checkpoint.f64(path, &name("achieved"))?.to_vec(),
             goals: checkpoint.f64(path, &name("goals"))?.to_vec(),
             actions: checkpoint.f32(path, &name("actions"))?.to_vec(),
             flags: checkpoint.bools(path, &name("flags"))?.to_vec(),
-        };
-        let (n, h, o) = (meta.len, meta.horizon, meta.obs_size);
-        let sizes_ok = buffer.obs.len() == n * (h + 1) * o
-            && buffer.achieved.len() == n * (h + 1) * GOAL_SIZE
-            && buffer.goals.len() == n * GOAL_SIZE
-            && buffer.actions.len() == n * h * ACTION_SIZE
-            && buffer.flags.len() == if meta.has_flags { n * (h + 1) } else { 0 }
-            && n <= meta.capacity;
-        if !sizes_ok {
-            return Err(crate::error::CoreError::Checkpoint {
-                path: path.into(),
-                message: "replay arrays do not match the buffer's sizes".into(),
-            });
-        }
-        Ok(buffer)
+        })
     }
 }
 

@@ -50,6 +50,13 @@ impl<E: GoalEnv> RolloutWorkers<E> {
         &self.envs
     }
 
+    /// Whether the scene's reward needs activation flags (receptor): it refuses a goal
+    /// row without them.
+    pub fn reward_needs_flags(&self) -> bool {
+        let origin = [0.0; GOAL_SIZE];
+        self.compute_reward(&origin, &origin, None).is_err()
+    }
+
     /// The scene's batched reward with flags, as the replay buffer needs it.
     pub fn compute_reward(
         &self,

@@ -414,7 +414,11 @@ impl<E: GoalEnv> Trainer<E> {
     }
 
     /// Rebuilds a trainer from a checkpoint: the whole training state from a Latest one,
-    /// the policy (for evaluation) from a Best one.
+    /// the policy (for evaluation) from a Best one. Every array is checked against the
+    /// file's own config (and the scene of `envs`) before it is used: a file whose
+    /// checksum holds but whose arrays disagree with its config (a normaliser of another
+    /// scene's size, a network of other sizes, a replay buffer of other episodes) is an
+    /// error naming the file and the array.
     pub fn from_checkpoint(ck: &Checkpoint, path: &Path, envs: VecEnv<E>) -> Result<Self> {
         let meta: TrainerMeta = ck.meta(path, TRAINER_PART)?;
         let latest = match meta.kind.as_str() {
@@ -432,7 +436,9 @@ impl<E: GoalEnv> Trainer<E> {
         trainer.progress = meta.progress;
         trainer.rng = Rng::from_state(meta.rng);
         if latest {
-            trainer.buffer = ReplayBuffer::load_from(ck, REPLAY_PART, path)?;
+            let flags_needed = trainer.workers.reward_needs_flags();
+            trainer.buffer =
+                ReplayBuffer::load_from(ck, REPLAY_PART, &trainer.buffer, flags_needed, path)?;
         }
         Ok(trainer)
     }

@@ -160,19 +160,14 @@ impl Adam {
             steps: u64,
         }
         let meta: Meta = checkpoint.meta(path, prefix)?;
+        let size = [self.m.numel()];
+        for part in ["m", "v"] {
+            let name = format!("{prefix}.{part}");
+            checkpoint.check_shape(path, &name, &size, "the config's network")?;
+        }
         let m = checkpoint.f32(path, &format!("{prefix}.m"))?;
         let v = checkpoint.f32(path, &format!("{prefix}.v"))?;
-        if !self.restore(meta.steps, m, v) {
-            return Err(CheckpointError {
-                path: path.into(),
-                message: format!(
-                    "`{prefix}` moments have {} and {} values; the network has {}",
-                    m.len(),
-                    v.len(),
-                    self.m.numel()
-                ),
-            });
-        }
+        assert!(self.restore(meta.steps, m, v), "the sizes were checked");
         Ok(())
     }
 }

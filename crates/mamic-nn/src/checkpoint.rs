@@ -268,6 +268,41 @@ impl Checkpoint {
         self.tensors.get(name)
     }
 
+    /// Takes a tensor out (to replace it with `put`).
+    pub fn remove(&mut self, name: &str) -> Option<Tensor> {
+        self.tensors.remove(name)
+    }
+
+    /// Checks that tensor `name` has `shape`, which `needs` (who needs it: "the config's
+    /// network") needs. A file whose arrays disagree with its own config passes the
+    /// integrity check; this is what refuses it, naming the file, the tensor, its shape
+    /// and the one expected.
+    pub fn check_shape(
+        &self,
+        path: &Path,
+        name: &str,
+        shape: &[usize],
+        needs: &str,
+    ) -> Result<(), CheckpointError> {
+        let message = match self.tensors.get(name) {
+            None => format!("tensor `{name}` is missing; {needs} needs shape {shape:?}"),
+            Some(t) if t.shape == shape => return Ok(()),
+            Some(t) if t.shape.len() == 1 && shape.len() == 1 => format!(
+                "tensor `{name}` has {} values; {needs} needs {}",
+                t.shape[0], shape[0]
+            ),
+            Some(t) => format!(
+                "tensor `{name}` has shape {:?} ({} values); {needs} needs {shape:?}",
+                t.shape,
+                t.values.len()
+            ),
+        };
+        Err(CheckpointError {
+            path: path.into(),
+            message,
+        })
+    }
+
     pub fn f32(&self, path: &Path, name: &str) -> Result<&[f32], CheckpointError> {
         match self.tensors.get(name).map(|t| &t.values) {
             Some(Array::F32(v)) => Ok(v),

@@ -256,15 +256,7 @@ impl Mlp {
                 ("bias", vec![n_out as usize]),
             ] {
                 let name = format!("{prefix}.{i}.{part}");
-                let found = checkpoint.tensor(&name).map(|t| t.shape.clone());
-                if found.as_ref() != Some(&shape) {
-                    return Err(CheckpointError {
-                        path: path.into(),
-                        message: format!(
-                            "tensor `{name}` has shape {found:?}; this network needs {shape:?} (does the config match the file?)"
-                        ),
-                    });
-                }
+                checkpoint.check_shape(path, &name, &shape, "the config's network")?;
                 values.extend_from_slice(checkpoint.f32(path, &name)?);
             }
         }

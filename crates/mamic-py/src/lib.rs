@@ -18,7 +18,7 @@ use numpy::{
 };
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::PyTuple;
+use pyo3::types::{PyComplex, PyString, PyTuple};
 
 fn value_error(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
@@ -30,7 +30,50 @@ fn scene_config(scene: &str, air_goals: &str) -> PyResult<SceneConfig> {
     Ok(SceneConfig::new(kind).with_air_goals(air))
 }
 
-/// Reads a float array (float32 or float64, any layout) of exactly `shape`.
+/// What is complex in `value`, if anything: itself (a Python or numpy complex number, a
+/// complex numpy array: its dtype) or an element of it (a list, tuple or object array
+/// with a complex number `depth` levels down). Converting those to floats would drop
+/// their imaginary parts without a word (numpy's complex scalars convert, with a warning).
+fn complex_part(value: &Bound<'_, PyAny>, depth: usize) -> Option<String> {
+    complex_type(value, depth).map(|(name, inside)| {
+        if inside {
+            format!("an element of type {name}")
+        } else {
+            name
+        }
+    })
+}
+
+/// The complex type found in `value`, and whether it is an element's.
+fn complex_type(value: &Bound<'_, PyAny>, depth: usize) -> Option<(String, bool)> {
+    if value.is_instance_of::<PyComplex>() {
+        let name = value.get_type().name().map(|n| n.to_string());
+        return Some((name.unwrap_or_default(), false));
+    }
+    let dtype = value.getattr("dtype").ok();
+    let kind = dtype
+        .as_ref()
+        .and_then(|d| d.getattr("kind").ok())
+        .and_then(|k| k.extract::<String>().ok());
+    match kind.as_deref() {
+        Some("c") => return Some((dtype?.to_string(), false)),
+        // A numeric array or scalar has no complex element.
+        Some(k) if k != "O" => return None,
+        _ => {}
+    }
+    if depth == 0 || value.is_instance_of::<PyString>() {
+        return None;
+    }
+    let (name, _) = value
+        .try_iter()
+        .ok()?
+        .flatten()
+        .find_map(|item| complex_type(&item, depth - 1))?;
+    Some((name, true))
+}
+
+/// Reads a float array (float32 or float64, any layout) of exactly `shape`; complex
+/// numbers are refused.
 fn float_array(value: &Bound<'_, PyAny>, shape: &[usize], what: &str) -> PyResult<Vec<f64>> {
     let shape_text = format!(
         "({})",
@@ -41,6 +84,11 @@ fn float_array(value: &Bound<'_, PyAny>, shape: &[usize], what: &str) -> PyResul
             .join(", ")
             + if shape.len() == 1 { "," } else { "" }
     );
+    if let Some(complex) = complex_part(value, shape.len()) {
+        return Err(PyValueError::new_err(format!(
+            "{what} must be real: a float32 or float64 array of shape {shape_text}; got {complex}"
+        )));
+    }
     let (got_shape, values): (Vec<usize>, Vec<f64>) =
         if let Ok(a) = value.extract::<PyReadonlyArrayDyn<'_, f64>>() {
             (a.shape().to_vec(), a.as_array().iter().copied().collect())
@@ -399,6 +447,13 @@ fn scene_names() -> Vec<&'static str> {
     SceneKind::ALL.iter().map(|k| k.name()).collect()
 }
 
+/// The length of a scene's observation vector (a checkpoint's normaliser must have it).
+#[pyfunction]
+fn observation_size(scene: &str) -> PyResult<usize> {
+    let kind = SceneKind::from_name(scene).map_err(value_error)?;
+    Ok(FetchEnv::observation_size_for(kind))
+}
+
 #[pymodule]
 fn _mamic(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyEnv>()?;
@@ -406,5 +461,6 @@ fn _mamic(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<SceneInfo>()?;
     m.add_function(wrap_pyfunction!(compute_reward, m)?)?;
     m.add_function(wrap_pyfunction!(scene_names, m)?)?;
+    m.add_function(wrap_pyfunction!(observation_size, m)?)?;
     Ok(())
 }

@@ -3,6 +3,8 @@ import numpy as np
 import gymnasium as gym
 from gymnasium import spaces
 from gymnasium.vector import VectorEnv
+from gymnasium.error import Error as GymnasiumError
+from gymnasium.utils import seeding
 from gymnasium.vector.utils import batch_space
 
 from . import _mamic
@@ -41,6 +43,17 @@ def _spaces(info):
     return observation_space, action_space
 
 
+def _check_seed(seed):
+    """A reset seed must be what gymnasium's own seeding takes, a non-negative Python
+    int (``gymnasium.error.Error`` otherwise, as ``np_random`` raises it), and fit the
+    Rust envs' 64-bit seeds."""
+    if seed is None:
+        return
+    seeding.np_random(seed)
+    if seed >= 2**64:
+        raise GymnasiumError(f"Seed must be below 2**64 (the Rust environments' seeds are 64-bit), actual value: {seed}")
+
+
 def _flags(info):
     """The receptor flags of one info dict or of a batch of them (SB3 passes an array of dicts)."""
     if info is None:
@@ -75,6 +88,7 @@ class MamicEnv(gym.Env):
         self._has_receptor = info.has_receptor
 
     def reset(self, *, seed=None, options=None):
+        _check_seed(seed)
         super().reset(seed=seed)
         if seed is None:
             # Draw the Rust env's seed from gymnasium's np_random, so that a seeded
@@ -122,10 +136,13 @@ class MamicVectorEnv(VectorEnv):
 
     def reset(self, *, seed=None, options=None):
         seed = self._seed if seed is None else seed
+        # The single env's checks: gymnasium's error for a negative or non-integer seed.
+        _check_seed(seed)
+        super().reset(seed=seed)
         if seed is None:
             seed = int(np.random.SeedSequence().generate_state(1, dtype=np.uint64)[0])
         self._seed = None
-        o, a, d = self._envs.reset_seeded(int(seed))
+        o, a, d = self._envs.reset_seeded(seed)
         self._needs_reset[:] = False
         return {"observation": o, "achieved_goal": a, "desired_goal": d}, {}
 

@@ -23,6 +23,8 @@ import numpy as np
 import safetensors
 import safetensors.numpy
 
+from . import _mamic
+
 _FORMAT = "mamic-checkpoint-2"
 # The container of earlier versions, refused with what to do.
 _OLD_MAGIC = b"MAMICKP1"
@@ -55,6 +57,34 @@ def _toml_value(value):
     return repr(value)
 
 
+def _failure(command, result):
+    """What a failed ``mamic`` command reports: its ``error: ...`` line(s) (the CLI's own
+    errors and its argument parser's), or for a panic the panic's message and place,
+    never the backtrace note that follows them."""
+    lines = (result.stderr or "").strip().splitlines()
+    errors = [line[len("error: "):] for line in lines if line.startswith("error: ")]
+    if errors:
+        return "; ".join(errors)
+    for i, line in enumerate(lines):
+        thread, marker, place = line.partition(" panicked at ")
+        if not marker or not thread.startswith("thread "):
+            continue
+        # `thread 'main' panicked at src/x.rs:1:2:` and the message on the lines below it.
+        message = []
+        for below in lines[i + 1:]:
+            if below.startswith(("note: ", "stack backtrace:")):
+                break
+            message.append(below.strip())
+        text = " ".join(m for m in message if m)
+        return f"mamic {command} panicked at {place.rstrip(':')}: {text}" if text else f"mamic {command} panicked at {place}"
+    if result.returncode < 0:
+        return f"mamic {command} was killed by signal {-result.returncode}"
+    if result.stderr is None:
+        return f"mamic {command} exited with status {result.returncode} (its messages are above)"
+    rest = [line for line in lines if line.strip() and not line.startswith("note: ")]
+    return rest[-1] if rest else f"mamic {command} exited with status {result.returncode}"
+
+
 def train(scene, algo="her", epochs=None, seed=None, workers=None, config=None, out=None, overrides=None, quiet=True):
     """Trains with the Rust learner and returns the metrics, one dict per epoch.
 
@@ -70,8 +100,7 @@ def train(scene, algo="her", epochs=None, seed=None, workers=None, config=None, 
         args += ["--set", f"{key}={_toml_value(value)}"]
     result = subprocess.run(args, capture_output=quiet, text=True)
     if result.returncode != 0:
-        message = (result.stderr or "").strip().splitlines()
-        raise RuntimeError(message[-1] if message else f"mamic train exited with {result.returncode}")
+        raise RuntimeError(_failure("train", result))
     return read_metrics(run_dir)
 
 
@@ -84,8 +113,7 @@ def evaluate(target, episodes=100, seed=12345):
     args = [_binary(), "eval", str(target), "--episodes", str(episodes), "--seed", str(seed), "--json"]
     result = subprocess.run(args, capture_output=True, text=True)
     if result.returncode != 0:
-        message = (result.stderr or "").strip().splitlines()
-        raise RuntimeError(message[-1] if message else f"mamic eval exited with {result.returncode}")
+        raise RuntimeError(_failure("eval", result))
     return json.loads(result.stdout.strip().splitlines()[-1])
 
 
@@ -128,6 +156,58 @@ def read_checkpoint(path):
     return meta, tensors
 
 
+def _check_policy(path, meta, tensors, prefix="agent"):
+    """The arrays a Policy uses, against the file's own config, as the Rust reader checks
+    them: a file whose sha256 entry holds but whose actor or normalisers are not the ones
+    its config makes (another scene's size, other layers) raises ValueError naming the
+    file and the tensor, before anything acts with it."""
+    try:
+        config = meta["trainer"]["config"]
+        scene, ddpg, normalizer = config["scene"]["name"], config["ddpg"], config["normalizer"]
+        layers, units = int(ddpg["hidden_layers"]), int(ddpg["hidden_units"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise ValueError(f"{path}: metadata `trainer` has no config with the scene, ddpg and normalizer ({e!r})") from None
+    try:
+        obs_size = _mamic.observation_size(scene)
+    except ValueError as e:
+        raise ValueError(f"{path}: its config's scene: {e}") from None
+
+    def need(name, shape, dtype, needs):
+        tensor = tensors.get(name)
+        shape = list(shape)
+        if tensor is None:
+            raise ValueError(f"{path}: tensor `{name}` is missing; {needs} needs shape {shape}")
+        got = list(tensor.shape)
+        if got != shape:
+            if len(got) == 1 and len(shape) == 1:
+                raise ValueError(f"{path}: tensor `{name}` has {got[0]} values; {needs} needs {shape[0]}")
+            raise ValueError(f"{path}: tensor `{name}` has shape {got} ({tensor.size} values); {needs} needs {shape}")
+        if tensor.dtype != dtype:
+            raise ValueError(f"{path}: tensor `{name}` is {tensor.dtype}; {needs} needs {np.dtype(dtype)}")
+
+    sizes = [obs_size + 3] + [units] * layers + [4]
+    for i, (n_in, n_out) in enumerate(zip(sizes, sizes[1:])):
+        need(f"{prefix}.actor.{i}.weight", (n_out, n_in), np.float32, "the config's network")
+        need(f"{prefix}.actor.{i}.bias", (n_out,), np.float32, "the config's network")
+    extra = f"{prefix}.actor.{len(sizes) - 1}.weight"
+    if extra in tensors:
+        raise ValueError(f"{path}: tensor `{extra}` is one layer more than the config's network has ({layers} hidden)")
+    for part, size, needs in (("obs_normalizer", obs_size, "the config's scene"), ("goal_normalizer", 3, "a goal")):
+        entry = meta.get(f"{prefix}.{part}")
+        if not isinstance(entry, dict):
+            raise ValueError(f"{path}: no metadata `{prefix}.{part}`")
+        if entry.get("size") != size:
+            raise ValueError(f"{path}: metadata `{prefix}.{part}`: size {entry.get('size')}; {needs} needs {size}")
+        for setting in ("eps", "clip", "clip_obs"):
+            if entry.get(setting) != normalizer.get(setting):
+                raise ValueError(
+                    f"{path}: metadata `{prefix}.{part}`: {setting} {entry.get(setting)}, but the config's "
+                    f"normalizer.{setting} is {normalizer.get(setting)}"
+                )
+        for name in ("mean", "std"):
+            need(f"{prefix}.{part}.{name}", (size,), np.float64, needs)
+
+
 class Policy:
     """A trained actor with its normalisers: ``act(observation dict) -> action (4,)``."""
 
@@ -160,7 +240,10 @@ class Policy:
 
 
 def load(run_dir_or_checkpoint):
-    """The policy of a run directory (its best checkpoint, else its latest) or of a checkpoint file."""
+    """The policy of a run directory (its best checkpoint, else its latest) or of a checkpoint file.
+
+    A damaged file, or one whose actor or normalisers disagree with its own config,
+    raises ValueError naming the file (and the tensor)."""
     path = Path(run_dir_or_checkpoint)
     if path.is_dir():
         for name in ("checkpoint_best.safetensors", "checkpoint_latest.safetensors", "checkpoint_best.mamic", "checkpoint_latest.mamic"):
@@ -170,4 +253,5 @@ def load(run_dir_or_checkpoint):
         else:
             raise FileNotFoundError(f"{run_dir_or_checkpoint}: the run directory holds no checkpoint")
     meta, tensors = read_checkpoint(path)
+    _check_policy(path, meta, tensors)
     return Policy(meta, tensors)
