@@ -8,12 +8,15 @@
 //!   through the Foxglove SDK;
 //! - `live` (feature `live`): the same messages served live over Foxglove's WebSocket
 //!   protocol on localhost;
-//! - [`demo_io`]: state-only demonstrations as MCAP, written and read back bit for bit.
+//! - [`demo_io`]: state-only demonstrations as MCAP, written and read back bit for bit;
+//! - [`goal_plot`]: a curriculum's desired, achieved and generated goals over the table
+//!   (top and side views), per epoch and as an animation.
 //!
 //! Every file is written atomically. It depends on mamic-sim's data types, never the
 //! other way: an env-only user (or the Python environments) does not compile it unless
 //! it draws or writes. It needs no libtorch.
 pub mod demo_io;
+pub mod goal_plot;
 #[cfg(feature = "live")]
 pub mod live;
 mod mcap_file;
@@ -25,4 +28,6 @@ pub use demo_io::{read_demos, write_demos};
 #[cfg(feature = "live")]
 pub use live::{LiveError, LiveView};
 pub use record::{EpisodeRecorder, RecordError};
-pub use render::{write_gif, write_png, RenderOptions};
+pub use render::{
+    write_gif, write_gif_images, write_png, write_png_image, RenderOptions, RgbImage,
+};

@@ -211,13 +211,7 @@ pub fn write_png(
     options: &RenderOptions,
 ) -> Result<(), RenderError> {
     check_size(path, options)?;
-    let image = render_rgb(snapshot, options);
-    write_atomically(path, |out| {
-        encode_png(out, &image).map_err(|source| RenderError::Png {
-            path: path.into(),
-            source,
-        })
-    })
+    write_png_image(path, &render_rgb(snapshot, options))
 }
 
 /// Renders `frames` and writes them as an animated GIF that loops forever, atomically.
@@ -231,16 +225,63 @@ pub fn write_gif(
     options: &RenderOptions,
     frame_delay_ms: u16,
 ) -> Result<(), RenderError> {
-    if frames.is_empty() {
+    check_size(path, options)?;
+    let images = frames.iter().map(|snapshot| render_rgb(snapshot, options));
+    write_gif_frames(path, options.width, options.height, frame_delay_ms, images)
+}
+
+/// Writes a picture drawn elsewhere (e.g. `goal_plot`) as a PNG, atomically.
+pub fn write_png_image(path: &Path, image: &RgbImage) -> Result<(), RenderError> {
+    write_atomically(path, |out| {
+        encode_png(out, image).map_err(|source| RenderError::Png {
+            path: path.into(),
+            source,
+        })
+    })
+}
+
+/// Writes pictures drawn elsewhere, all of one size, as an animated GIF, atomically (as
+/// `write_gif`).
+pub fn write_gif_images(
+    path: &Path,
+    images: &[RgbImage],
+    frame_delay_ms: u16,
+) -> Result<(), RenderError> {
+    let Some(first) = images.first() else {
+        return Err(RenderError::NoFrames { path: path.into() });
+    };
+    if let Some(other) = images
+        .iter()
+        .find(|i| (i.width, i.height) != (first.width, first.height))
+    {
+        return Err(RenderError::BadSize {
+            path: path.into(),
+            why: format!(
+                "frames of {}x{} and {}x{} in one animation",
+                first.width, first.height, other.width, other.height
+            ),
+        });
+    }
+    let (width, height) = (first.width, first.height);
+    write_gif_frames(path, width, height, frame_delay_ms, images.iter().cloned())
+}
+
+fn write_gif_frames(
+    path: &Path,
+    width: u32,
+    height: u32,
+    frame_delay_ms: u16,
+    images: impl Iterator<Item = RgbImage>,
+) -> Result<(), RenderError> {
+    let mut images = images.peekable();
+    if images.peek().is_none() {
         return Err(RenderError::NoFrames { path: path.into() });
     }
-    check_size(path, options)?;
-    let (Ok(width), Ok(height)) = (u16::try_from(options.width), u16::try_from(options.height))
-    else {
+    let (Ok(gif_width), Ok(gif_height)) = (u16::try_from(width), u16::try_from(height)) else {
         return Err(RenderError::TooLargeForGif {
             path: path.into(),
-            width: options.width,
-            height: options.height,
+            width,
+            height,
         });
     };
     let delay_cs = (frame_delay_ms.saturating_add(5) / 10).max(1);
@@ -250,15 +291,14 @@ pub fn write_gif(
     };
     write_atomically(path, |out| {
         let mut encoder =
-            gif::Encoder::new(out, width, height, &gif_palette()).map_err(gif_error)?;
+            gif::Encoder::new(out, gif_width, gif_height, &gif_palette()).map_err(gif_error)?;
         encoder
             .set_repeat(gif::Repeat::Infinite)
             .map_err(gif_error)?;
-        for snapshot in frames {
-            let image = render_rgb(snapshot, options);
+        for image in images {
             let frame = gif::Frame {
-                width,
-                height,
+                width: gif_width,
+                height: gif_height,
                 delay: delay_cs,
                 buffer: std::borrow::Cow::Owned(quantize_for_gif(&image)),
                 ..gif::Frame::default()
@@ -1201,11 +1241,11 @@ fn apply_shadows(canvas: &mut Canvas, view: &PerspectiveView, shadows: &ShadowMa
 // Overlays: the top-down inset and the legend
 // =====================================================================================
 
-const INK: [u8; 3] = [20, 20, 24];
-const PAPER: [u8; 3] = [250, 250, 246];
+pub(crate) const INK: [u8; 3] = [20, 20, 24];
+pub(crate) const PAPER: [u8; 3] = [250, 250, 246];
 
 /// Text scale: 5x7 glyphs are legible at 2x on a 480-pixel-high picture.
-fn text_scale(image: &RgbImage) -> usize {
+pub(crate) fn text_scale(image: &RgbImage) -> usize {
     (image.height as usize / 240).clamp(1, 4)
 }
 
@@ -1409,12 +1449,19 @@ fn draw_legend(image: &mut RgbImage, snapshot: &SceneSnapshot) {
     }
 }
 
-fn fill_rect(image: &mut RgbImage, x: usize, y: usize, w: usize, h: usize, color: [u8; 3]) {
+pub(crate) fn fill_rect(
+    image: &mut RgbImage,
+    x: usize,
+    y: usize,
+    w: usize,
+    h: usize,
+    color: [u8; 3],
+) {
     blend_rect(image, x, y, w, h, color, 1.0);
 }
 
 /// Blends `color` with opacity `alpha` over a rectangle (clipped to the picture).
-fn blend_rect(
+pub(crate) fn blend_rect(
     image: &mut RgbImage,
     x: usize,
     y: usize,
@@ -1436,7 +1483,13 @@ fn blend_rect(
 }
 
 /// Draws a line with a square pen `pen` pixels wide, by stepping along it half a pixel at a time.
-fn draw_line(image: &mut RgbImage, a: [f32; 2], b: [f32; 2], pen: usize, color: [u8; 3]) {
+pub(crate) fn draw_line(
+    image: &mut RgbImage,
+    a: [f32; 2],
+    b: [f32; 2],
+    pen: usize,
+    color: [u8; 3],
+) {
     let steps = (2.0 * (b[0] - a[0]).abs().max((b[1] - a[1]).abs()))
         .ceil()
         .max(1.0) as usize;
@@ -1455,7 +1508,14 @@ fn draw_line(image: &mut RgbImage, a: [f32; 2], b: [f32; 2], pen: usize, color: 
 
 /// Draws `text` with the built-in 5x7 font, each font pixel a `scale` x `scale` square, with its
 /// top-left corner at (x, y). Letters are drawn as capitals.
-fn draw_text(image: &mut RgbImage, x: usize, y: usize, text: &str, scale: usize, color: [u8; 3]) {
+pub(crate) fn draw_text(
+    image: &mut RgbImage,
+    x: usize,
+    y: usize,
+    text: &str,
+    scale: usize,
+    color: [u8; 3],
+) {
     for (k, ch) in text.chars().enumerate() {
         let rows = glyph(ch);
         for (row, bits) in rows.iter().enumerate() {
