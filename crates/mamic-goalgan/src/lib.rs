@@ -11,6 +11,8 @@
 //!   stops before the step and says so ([`GoalGanError::NonFiniteLoss`]);
 //! - [`GoalGanConfig`]: the networks' sizes, learning rate, batch and noise size (serde,
 //!   defaults = the paper's), with [`GoalGanConfig::validate`];
+//! - [`omega_alpha`]: OMEGA's automatic alpha (Pitis et al. 2020) from achieved and
+//!   desired goal samples, a density ratio by Gaussian kernel density estimates;
 //! - checkpoints of the whole state (both networks, both optimisers, the random state,
 //!   the box) through [`mamic_nn::Checkpoint`].
 //!
@@ -23,6 +25,8 @@
 //! depend on it.
 pub mod config;
 pub mod gan;
+pub mod omega;
 
 pub use config::{GoalBox, GoalGanConfig, GoalGanError};
 pub use gan::{energy_distance, GanLosses, GoalGan};
+pub use omega::omega_alpha;
