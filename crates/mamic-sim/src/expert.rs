@@ -358,6 +358,12 @@ impl SlideExpert {
 #[derive(Default)]
 struct PickExpert {
     via_receptor: bool,
+    /// Receptor: the block has been brought to the receptor's centre (it activates on
+    /// entering the receptor's rim; the expert still goes to the centre, so that the
+    /// demonstrations pass through the receptor, not its edge).
+    at_receptor: bool,
+    /// Steps left to hold the block still in the receptor.
+    dwell: usize,
     phase: PickPhase,
     /// The object's height when grasped (it starts on the table).
     table_height: f64,
@@ -374,12 +380,16 @@ enum PickPhase {
 
 /// Env steps the fingers get to close before lifting.
 const CLOSE_STEPS: usize = 4;
+/// Steps the receptor expert holds the block still in the receptor.
+const RECEPTOR_DWELL: usize = 2;
 /// Largest upward action while carrying.
 const CARRY_LIFT: f64 = 0.6;
 
 impl Expert for PickExpert {
     fn reset(&mut self) {
         self.phase = PickPhase::Approach;
+        self.at_receptor = false;
+        self.dwell = 0;
     }
     fn act(&mut self, obs: &GoalObs) -> [f64; 4] {
         let o = &obs.observation;
@@ -427,20 +437,38 @@ impl Expert for PickExpert {
                     self.phase = PickPhase::Approach;
                     return toward(grip, V3::new(grip[0], grip[1], grip[2] + 0.05), 1.0);
                 }
-                let target = if self.via_receptor && o[28] < 0.5 {
+                if self.via_receptor && !self.at_receptor {
+                    let site = V3::new(o[25], o[26], o[27] + 0.015);
+                    self.at_receptor = o[28] >= 0.5 && xy_dist(obj, site) < 0.01;
+                    if self.at_receptor {
+                        self.dwell = RECEPTOR_DWELL;
+                    }
+                }
+                if self.dwell > 0 {
+                    // Hold the block still in the receptor before carrying it on, as one
+                    // would to make sure it registers.
+                    self.dwell -= 1;
+                    return [0.0, 0.0, 0.0, -1.0];
+                }
+                let target = if self.via_receptor && !self.at_receptor {
                     // Into the receptor site, just above the table.
                     V3::new(o[25], o[26], o[27] + 0.015)
                 } else {
                     V3::from(obs.desired_goal)
                 };
-                // Lift clear of the table before travelling sideways.
+                // Lift clear of the table before travelling sideways, and travel no lower
+                // than that: aiming straight at a low target (the receptor, just above the
+                // table) sank the block below the clearance on the way, and each lift
+                // again made a staircase of spikes in the demonstrations' dense reward.
                 let clear = self.table_height + 0.02;
-                let waypoint =
-                    if xy_dist(obj, target) > 0.03 && obj[2] < clear && target[2] > obj[2] - 0.01 {
-                        V3::new(obj[0], obj[1], clear + 0.01)
-                    } else {
-                        target
-                    };
+                let far = xy_dist(obj, target) > 0.03;
+                let waypoint = if far && obj[2] < clear - 0.005 && target[2] > obj[2] - 0.01 {
+                    V3::new(obj[0], obj[1], clear + 0.01)
+                } else if far {
+                    V3::new(target[0], target[1], target[2].max(clear + 0.01))
+                } else {
+                    target
+                };
                 let offset = grip - obj;
                 let mut a = toward(grip, waypoint + offset, -1.0);
                 // Lift gently: at full speed the block slips down out of the grasp.

@@ -188,16 +188,14 @@ fn on_slide_pick_and_place_and_receptor_the_first_spike_is_mostly_the_first_cont
 /// share in which it lies inside the receptor's activation region (within its 5 cm
 /// radius, below 5 cm above it).
 ///
-/// Measured (default settings): K = 2: 23/50 within 5 cm, 29/50 inside; K = 3: 32/50
-/// and 42/50; K = 4: 33/50 and 43/50. The goal (90 % within 5 cm) is not met.
-/// Why: the object comes within 5 cm of the receptor's centre at all in only 46 of the
-/// 50 episodes (the receptor activates as the object enters its 5 cm cylinder, and the
-/// expert turns to the goal at once), so a peak must land on one of 1-4 states; the
-/// first peak is always the lift (ratio 10^2-10^3, a start from rest), and the expert
-/// carries the block in a staircase (two steps sideways while it sags, then a lift),
-/// whose gradient zigzags and spikes (ratio 2-30) as high as the turn at the receptor.
-/// (Reading peaks at the spike instead of the vertex, other noise floors, separations
-/// and a gradient-change ratio gave at most 35/50 within 5 cm, 45/50 inside.)
+/// Measured (default settings, the receptor expert of 2026-12-17: it carries the block at
+/// a constant clearance, brings it to the receptor's centre and holds it there 2 steps):
+/// K = 2: 48/50 within 5 cm and inside; K = 3 and 4: 50/50. The goal (90 % within
+/// 5 cm) is met from K = 2. The first peak is always the lift (ratio 10^2-10^3, a start
+/// from rest), the second the restart from the receptor. With the earlier expert (it
+/// turned for the goal as the block entered the receptor's rim, and carried it in a
+/// staircase of sags and lifts whose gradient spiked as high as the turn) the shares were
+/// 23/50, 32/50 and 33/50.
 #[test]
 fn receptor_spikes_near_the_receptor() {
     let demos = episodes(SceneKind::Receptor, 0..50);
@@ -236,12 +234,11 @@ fn receptor_spikes_near_the_receptor() {
         );
         // What was measured, as a floor for changes to the extraction.
         let (near_floor, inside_floor) = match k {
-            2 => (23, 29),
-            3 => (32, 42),
-            _ => (33, 43),
+            2 => (48, 48),
+            _ => (50, 50),
         };
         assert!(near >= near_floor && inside >= inside_floor, "K = {k}");
-        assert_eq!(any_state_near, 46);
+        assert_eq!(any_state_near, 50);
     }
 }
 
