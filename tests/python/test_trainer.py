@@ -56,6 +56,33 @@ def test_train_writes_the_run_directory_and_load_gives_a_working_policy(tmp_path
             mamic.load(copy)
 
 
+def test_train_runs_the_micro_curriculum_like_the_cli(tmp_path):
+    out = tmp_path / "push-hard-micro"
+    # A tiny budget: 2 epochs of 3 cycles, the GAN training 10 iterations every 30 updates.
+    metrics = mamic.train(
+        "push_hard",
+        algo="micro-g",
+        epochs=2,
+        seed=1,
+        workers=1,
+        out=out,
+        overrides={
+            "schedule.cycles_per_epoch": 3,
+            "schedule.test_episodes_per_worker": 2,
+            "curriculum.gan_every_updates": 30,
+            "curriculum.gan_iterations": 10,
+        },
+    )
+    assert [m["epoch"] for m in metrics] == [1, 2]
+    for m in metrics:
+        assert m["alpha"] == 0, m
+        assert m["gen_feasible"] == 1, m
+        assert 0 <= m["gen_success"] <= 1 and m["gen_to_desired"] > 0 and m["gen_to_achieved"] >= 0, m
+    assert mamic.load(out).scene == "push_hard"
+    with pytest.raises(RuntimeError, match="micro-x"):
+        mamic.train("push_hard", algo="micro-x", epochs=1, out=tmp_path / "never")
+
+
 def test_trainer_errors_are_raised_with_the_trainer_s_message(tmp_path):
     with pytest.raises(RuntimeError, match="unknown scene"):
         mamic.train("pusj", epochs=1, out=tmp_path / "never")

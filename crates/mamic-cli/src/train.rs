@@ -18,7 +18,10 @@ use std::sync::Arc;
 pub struct TrainArgs {
     /// Scene name (see `mamic scenes`); not needed with --resume.
     scene: Option<String>,
-    /// her (DDPG + HER) or ddpg (plain DDPG, no relabelling).
+    /// her (DDPG + HER), ddpg (plain DDPG, no relabelling), micro-g or micro-sg (the
+    /// micro curriculum: goals from a GAN, relabelled with HER and generated or desired
+    /// goals), or alpha-mix (its GAN-free control); the curriculum's settings are the
+    /// config's [curriculum] section.
     #[arg(long)]
     algo: Option<String>,
     #[arg(long)]
@@ -65,11 +68,7 @@ fn resolve_config(args: &TrainArgs) -> Result<TrainConfig> {
     };
     config.scene.name = scene.clone();
     if let Some(algo) = &args.algo {
-        config.algo = match algo.as_str() {
-            "her" => Algo::Her,
-            "ddpg" => Algo::Ddpg,
-            other => bail!("--algo {other:?}: expected her or ddpg"),
-        };
+        config.algo = Algo::from_name(algo).map_err(|e| anyhow::anyhow!("--algo: {e}"))?;
     }
     if let Some(e) = args.epochs {
         config.schedule.epochs = e;
@@ -129,10 +128,7 @@ pub fn train(args: TrainArgs) -> Result<()> {
         }
         None => {
             let config = resolve_config(&args)?;
-            let algo = match config.algo {
-                Algo::Her => "her",
-                Algo::Ddpg => "ddpg",
-            };
+            let algo = config.algo.name();
             let out = args.out.clone().unwrap_or_else(|| {
                 PathBuf::from(format!(
                     "runs/{}-{algo}-seed{}",
@@ -185,8 +181,9 @@ pub fn train(args: TrainArgs) -> Result<()> {
                 0.0
             };
             let success = last_success.map_or("-".to_string(), |s| format!("{s:.3}"));
+            let alpha = c.alpha.map_or(String::new(), |a| format!(" alpha {a:.2}"));
             bar.set_message(format!(
-                "cycle {}/{} test success {success} {speed:.0} env steps/s",
+                "cycle {}/{} test success {success}{alpha} {speed:.0} env steps/s",
                 c.cycle, c.cycles
             ));
         }
@@ -194,9 +191,15 @@ pub fn train(args: TrainArgs) -> Result<()> {
             last_success = Some(row.test_success);
             bar.set_position(row.epoch as u64);
             // Printed (not bar.println) so that logs without a terminal keep the epoch lines.
+            // A curriculum's columns after the others, e.g. `alpha 0.10  gen_success 0.812`.
+            let curriculum: String = row
+                .curriculum
+                .iter()
+                .map(|c| format!("  {} {:.3}", c.name, c.value.unwrap_or(f64::NAN)))
+                .collect();
             bar.suspend(|| {
                 println!(
-                    "epoch {:3}  test success {:.3}  train success {:.3}  Q {:7.3}  critic loss {:.4}  {:.1}s",
+                    "epoch {:3}  test success {:.3}  train success {:.3}  Q {:7.3}  critic loss {:.4}{curriculum}  {:.1}s",
                     row.epoch, row.test_success, row.train_success, row.mean_q, row.critic_loss, row.epoch_seconds
                 )
             });

@@ -45,11 +45,42 @@ fn ok(out: &Output) -> String {
     text
 }
 
-/// The metrics without the wall-clock columns.
+/// A tiny micro curriculum on push_hard: like `tiny_reach`, with a GAN that trains 10
+/// iterations after every 30 updates (4 times an epoch) and an alpha that rises after
+/// every epoch with generated goals, so that a resume must restore all of it.
+fn tiny_micro(algo: &str, out: &Path, epochs: &str) -> Vec<String> {
+    let mut args = tiny_reach(out, epochs);
+    args[1] = "push_hard".into();
+    for extra in [
+        "--algo",
+        algo,
+        "--set",
+        "curriculum.gan_every_updates=30",
+        "--set",
+        "curriculum.gan_iterations=10",
+        "--set",
+        "curriculum.alpha_threshold=0",
+        "--set",
+        "curriculum.alpha_epochs=1",
+    ] {
+        args.push(extra.into());
+    }
+    args
+}
+
+/// The metrics without the wall-clock columns (epoch_seconds, wall_seconds: the 9th and
+/// 10th; a curriculum's columns follow them).
 fn metrics_without_wall_clock(dir: &Path) -> Vec<String> {
     let text = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
     text.lines()
-        .map(|l| l.split(',').take(8).collect::<Vec<_>>().join(","))
+        .map(|l| {
+            l.split(',')
+                .enumerate()
+                .filter(|(i, _)| *i != 8 && *i != 9)
+                .map(|(_, v)| v)
+                .collect::<Vec<_>>()
+                .join(",")
+        })
         .collect()
 }
 
@@ -130,22 +161,17 @@ fn train_writes_every_file_and_eval_reads_them() {
     std::fs::remove_dir_all(dir).ok();
 }
 
-#[test]
-fn a_run_killed_with_sigkill_resumes_to_the_same_metrics() {
-    let dir = scratch("resume");
-    let (straight, killed) = (dir.join("straight"), dir.join("killed"));
-    let a = tiny_reach(&straight, "4");
-    ok(&mamic(&a.iter().map(String::as_str).collect::<Vec<_>>()));
-
-    let b = tiny_reach(&killed, "4");
+/// Runs `args` (a run into `killed`), kills it with SIGKILL after its first epoch,
+/// resumes it, and returns how many epochs it had finished when killed.
+fn kill_after_an_epoch_and_resume(args: &[String], killed: &Path, epochs: usize) -> usize {
     let mut child = Command::new(env!("CARGO_BIN_EXE_mamic"))
-        .args(&b)
+        .args(args)
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
     let start = Instant::now();
-    while !killed.join("metrics.csv").exists() || metrics_without_wall_clock(&killed).len() < 2 {
+    while !killed.join("metrics.csv").exists() || metrics_without_wall_clock(killed).len() < 2 {
         assert!(
             start.elapsed() < Duration::from_secs(300),
             "the first epoch never finished"
@@ -155,11 +181,61 @@ fn a_run_killed_with_sigkill_resumes_to_the_same_metrics() {
     child.kill().unwrap(); // SIGKILL
     let status = child.wait().unwrap();
     assert!(!status.success(), "the run was killed before it finished");
-    let partial = metrics_without_wall_clock(&killed).len() - 1;
-    assert!(partial < 4, "killed after {partial} epochs");
-
+    let partial = metrics_without_wall_clock(killed).len() - 1;
+    assert!(partial < epochs, "killed after {partial} epochs");
     let text = ok(&mamic(&["train", "--resume", killed.to_str().unwrap()]));
     assert!(text.contains("resuming"), "{text}");
+    partial
+}
+
+#[test]
+fn a_micro_g_run_killed_with_sigkill_resumes_to_the_same_metrics() {
+    let dir = scratch("resume-micro");
+    let (straight, again, killed) = (dir.join("straight"), dir.join("again"), dir.join("killed"));
+    let text = ok(&mamic(
+        &tiny_micro("micro-g", &straight, "3")
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    ));
+    assert!(
+        text.contains("DDPG+micro-g") && text.contains("alpha 0.100"),
+        "{text}"
+    );
+    let rows = metrics_without_wall_clock(&straight);
+    assert!(
+        rows[0].ends_with("alpha,gen_success,gen_feasible,gen_to_desired,gen_to_achieved"),
+        "{rows:?}"
+    );
+    ok(&mamic(
+        &tiny_micro("micro-g", &again, "3")
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    ));
+    assert_eq!(
+        metrics_without_wall_clock(&again),
+        rows,
+        "same seed, same metrics"
+    );
+    let partial = kill_after_an_epoch_and_resume(&tiny_micro("micro-g", &killed, "3"), &killed, 3);
+    assert_eq!(
+        metrics_without_wall_clock(&killed),
+        rows,
+        "resumed after {partial} epochs"
+    );
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn a_run_killed_with_sigkill_resumes_to_the_same_metrics() {
+    let dir = scratch("resume");
+    let (straight, killed) = (dir.join("straight"), dir.join("killed"));
+    let a = tiny_reach(&straight, "4");
+    ok(&mamic(&a.iter().map(String::as_str).collect::<Vec<_>>()));
+
+    let b = tiny_reach(&killed, "4");
+    let partial = kill_after_an_epoch_and_resume(&b, &killed, 4);
     assert_eq!(
         metrics_without_wall_clock(&killed),
         metrics_without_wall_clock(&straight),
@@ -206,6 +282,44 @@ fn bad_training_input_is_a_clear_error() {
         out_dir.to_str().unwrap(),
     ]));
     assert!(err.contains("ddpg.gamma"), "{err}");
+    // An unknown algorithm or curriculum field names itself.
+    let err = failure(&mamic(&[
+        "train",
+        "push_hard",
+        "--algo",
+        "micro-x",
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]));
+    assert!(err.contains("micro-x") && err.contains("micro-g"), "{err}");
+    std::fs::write(
+        &config,
+        "algo = \"micro-g\"\n[curriculum]\nalpha_stepp = 0.2\n",
+    )
+    .unwrap();
+    let err = failure(&mamic(&[
+        "train",
+        "push_hard",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]));
+    assert!(
+        err.contains("bad.toml") && err.contains("alpha_stepp"),
+        "{err}"
+    );
+    let err = failure(&mamic(&[
+        "train",
+        "push_hard",
+        "--algo",
+        "micro-g",
+        "--set",
+        "curriculum.alpha_threshold=1.5",
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]));
+    assert!(err.contains("curriculum.alpha_threshold"), "{err}");
     // A malformed device, and a well-formed one that this machine lacks (no machine has
     // a hundred GPUs).
     for (device, says) in [("gpu", "\"gpu\""), ("cuda:99", "CUDA device")] {

@@ -9,13 +9,15 @@ use serde::{Deserialize, Serialize};
 #[serde(deny_unknown_fields, default)]
 pub struct TrainConfig {
     pub scene: SceneSection,
-    /// `her` (DDPG + HER) or `ddpg` (no relabelling, the baseline).
+    /// `her` (DDPG + HER), `ddpg` (no relabelling, the baseline), or a micro curriculum:
+    /// `micro-g`, `micro-sg`, `alpha-mix` (see [`Algo`]).
     pub algo: Algo,
     pub ddpg: DdpgConfig,
     pub replay: ReplayConfig,
     pub normalizer: NormalizerConfig,
     pub exploration: ExplorationConfig,
     pub schedule: ScheduleConfig,
+    pub curriculum: CurriculumConfig,
     pub run: RunSection,
 }
 
@@ -28,11 +30,59 @@ pub struct SceneSection {
     pub air_goals: String,
 }
 
+/// The learner's algorithm: DDPG with one of the curricula (`crate::curriculum`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "kebab-case")]
 pub enum Algo {
+    /// DDPG + HER: behaviour goals are the task's, batches relabelled by `replay.strategy`.
     Her,
+    /// Plain DDPG: the task's goals, no relabelling.
     Ddpg,
+    /// The micro curriculum with a mixture of HER goals and generated (GAN) goals.
+    MicroG,
+    /// The micro curriculum with a mixture of HER goals and the episodes' desired goals.
+    MicroSg,
+    /// The GAN-free control: behaviour goals from stored achieved goals (probability
+    /// 1 - alpha) or the task's (alpha), HER relabelling.
+    AlphaMix,
+}
+
+impl Algo {
+    pub const ALL: [Algo; 5] = [
+        Algo::Her,
+        Algo::Ddpg,
+        Algo::MicroG,
+        Algo::MicroSg,
+        Algo::AlphaMix,
+    ];
+
+    /// The name in configs and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Algo::Her => "her",
+            Algo::Ddpg => "ddpg",
+            Algo::MicroG => "micro-g",
+            Algo::MicroSg => "micro-sg",
+            Algo::AlphaMix => "alpha-mix",
+        }
+    }
+
+    /// Parses a name; an unknown one is an error that lists the valid ones.
+    pub fn from_name(name: &str) -> std::result::Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|a| a.name() == name)
+            .ok_or_else(|| {
+                let valid: Vec<&str> = Self::ALL.iter().map(|a| a.name()).collect();
+                format!("unknown algorithm {name:?}; valid: {}", valid.join(", "))
+            })
+    }
+
+    /// Whether the run has an alpha curriculum (goal pools, the alpha schedule, its
+    /// metrics columns), i.e. is neither `her` nor `ddpg`.
+    pub fn is_curriculum(self) -> bool {
+        !matches!(self, Algo::Her | Algo::Ddpg)
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -124,6 +174,54 @@ pub struct ScheduleConfig {
     pub test_episodes_per_worker: usize,
 }
 
+/// The micro curriculum's settings (`micro-g`, `micro-sg`, `alpha-mix`; HER and DDPG
+/// ignore them). Defaults: the MaMiC paper's where it says (200 GAN iterations after
+/// every 100 DDPG updates, the GAN's sizes), mamic's where it is silent
+/// (`shared/reference/MAMIC_SPEC.md`, "Micro curriculum").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CurriculumConfig {
+    /// micro-g and micro-sg: the share of each sampled batch whose goals are relabelled
+    /// (`replay.k` is HER's and alpha-mix's).
+    pub relabel_share: f64,
+    /// Of the relabelled rows, the share given HER goals (by `replay.strategy`); the
+    /// others get generated goals (micro-g) or their episode's desired goal (micro-sg).
+    pub her_share: f64,
+    /// The final achieved goals and the desired goals of the most recent training
+    /// episodes kept, each (the GAN's training data; alpha-mix's behaviour goals).
+    pub pool_size: usize,
+    /// The GAN trains `gan_iterations` iterations after every `gan_every_updates` DDPG
+    /// updates.
+    pub gan_every_updates: usize,
+    pub gan_iterations: usize,
+    /// alpha starts at `alpha_start` and rises by `alpha_step` (to at most 1) after
+    /// `alpha_epochs` consecutive epochs whose success on the generated goals is at least
+    /// `alpha_threshold`.
+    pub alpha_start: f64,
+    pub alpha_step: f64,
+    pub alpha_threshold: f64,
+    pub alpha_epochs: usize,
+    /// The goal GAN (micro-g, micro-sg).
+    pub gan: mamic_goalgan::GoalGanConfig,
+}
+
+impl Default for CurriculumConfig {
+    fn default() -> Self {
+        CurriculumConfig {
+            relabel_share: 0.8,
+            her_share: 0.5,
+            pool_size: 10_000,
+            gan_every_updates: 100,
+            gan_iterations: 200,
+            alpha_start: 0.0,
+            alpha_step: 0.1,
+            alpha_threshold: 0.8,
+            alpha_epochs: 3,
+            gan: mamic_goalgan::GoalGanConfig::default(),
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RunSection {
@@ -147,6 +245,7 @@ impl Default for TrainConfig {
             normalizer: NormalizerConfig::default(),
             exploration: ExplorationConfig::default(),
             schedule: ScheduleConfig::default(),
+            curriculum: CurriculumConfig::default(),
             run: RunSection::default(),
         }
     }
@@ -350,7 +449,22 @@ impl TrainConfig {
     }
 
     /// The first field out of its range, and why; every numeric field has one.
-    fn first_problem(&self) -> Option<(&'static str, String)> {
+    fn first_problem(&self) -> Option<(String, String)> {
+        self.first_problem_of_sections()
+            .map(|(field, why)| (field.to_string(), why))
+            .or_else(|| {
+                // The GAN's own checks, its fields named by their place in the tree.
+                match self.curriculum.gan.validate() {
+                    Err(mamic_goalgan::GoalGanError::Config { field, message }) => {
+                        Some((format!("curriculum.gan.{field}"), message))
+                    }
+                    Err(other) => Some(("curriculum.gan".into(), other.to_string())),
+                    Ok(()) => None,
+                }
+            })
+    }
+
+    fn first_problem_of_sections(&self) -> Option<(&'static str, String)> {
         if mamic_sim::SceneKind::from_name(&self.scene.name).is_err() {
             let why = format!(
                 "unknown scene {:?} (`mamic scenes` lists them)",
@@ -374,7 +488,8 @@ impl TrainConfig {
             &self.schedule,
             &self.run,
         );
-        let counts: [(&'static str, usize, usize, usize); 12] = [
+        let c = &self.curriculum;
+        let counts: [(&'static str, usize, usize, usize); 16] = [
             ("ddpg.hidden_layers", d.hidden_layers, 1, 64),
             ("ddpg.hidden_units", d.hidden_units, 1, 1 << 16),
             ("ddpg.batch_size", d.batch_size, 1, 1 << 24),
@@ -404,6 +519,15 @@ impl TrainConfig {
                 1,
                 1 << 16,
             ),
+            ("curriculum.pool_size", c.pool_size, 1, 1 << 24),
+            (
+                "curriculum.gan_every_updates",
+                c.gan_every_updates,
+                1,
+                1 << 20,
+            ),
+            ("curriculum.gan_iterations", c.gan_iterations, 1, 1 << 20),
+            ("curriculum.alpha_epochs", c.alpha_epochs, 1, 1 << 20),
             ("run.workers", run.workers, 1, 1 << 16),
             ("run.torch_threads", run.torch_threads, 1, 1024),
             // TOML integers are signed 64-bit: config.toml must be able to hold the seed.
@@ -427,7 +551,7 @@ impl TrainConfig {
             }
         }
         // (field, value, lowest, highest, lowest allowed itself?)
-        let reals: [(&'static str, f64, f64, f64, bool); 11] = [
+        let reals: [(&'static str, f64, f64, f64, bool); 16] = [
             ("ddpg.actor_lr", d.actor_lr, 0.0, 1.0, false),
             ("ddpg.critic_lr", d.critic_lr, 0.0, 1.0, false),
             ("ddpg.gamma", d.gamma, 0.0, 1.0 - f64::EPSILON, true),
@@ -439,6 +563,17 @@ impl TrainConfig {
             ("normalizer.clip", n.clip, 0.0, f64::MAX, false),
             ("exploration.random_eps", e.random_eps, 0.0, 1.0, true),
             ("exploration.noise_eps", e.noise_eps, 0.0, 1e6, true),
+            ("curriculum.relabel_share", c.relabel_share, 0.0, 1.0, true),
+            ("curriculum.her_share", c.her_share, 0.0, 1.0, true),
+            ("curriculum.alpha_start", c.alpha_start, 0.0, 1.0, true),
+            ("curriculum.alpha_step", c.alpha_step, 0.0, 1.0, true),
+            (
+                "curriculum.alpha_threshold",
+                c.alpha_threshold,
+                0.0,
+                1.0,
+                true,
+            ),
         ];
         for (field, value, lo, hi, lo_allowed) in reals {
             let above_lo = if lo_allowed { value >= lo } else { value > lo };
@@ -507,7 +642,13 @@ impl TrainConfig {
         let networks = 4.0 * 8.0 * parameters;
         // A batch's activations and gradients through both networks, several times over.
         let batch = 16.0 * 4.0 * self.ddpg.batch_size as f64 * (layers * units + input);
-        replay + rollouts + networks + batch
+        // The curriculum's two goal pools, f64 goals (the GAN itself is small).
+        let pools = if self.algo.is_curriculum() {
+            2.0 * self.curriculum.pool_size as f64 * 8.0 * GOAL
+        } else {
+            0.0
+        };
+        replay + rollouts + networks + batch + pools
     }
 
     /// The relabelled share of a batch (0 with plain DDPG).

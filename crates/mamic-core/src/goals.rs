@@ -1,14 +1,14 @@
-//! Who chooses each training episode's behaviour goal: the plug-in point for the
-//! curricula (GAN goals, sub-goal stages). The default is the task's own desired goal.
-use crate::replay::{Episode, GOAL_SIZE};
+//! Who chooses each training episode's behaviour goal: one half of a curriculum
+//! (`crate::curriculum`; the other half is `relabel::GoalRelabeler`). The default is the
+//! task's own desired goal.
+use crate::replay::GOAL_SIZE;
 use mamic_sim::GoalObs;
 use mamic_util::rng::Rng;
 
 pub trait BehaviourGoals: Send {
-    /// The goal a new training episode pursues, from its first observation.
-    fn choose(&mut self, start: &GoalObs, rng: &mut Rng) -> [f64; GOAL_SIZE];
-    /// The finished training episodes of a cycle (a goal generator learns from them).
-    fn observe(&mut self, _episodes: &[Episode]) {}
+    /// The goals a round of new training episodes pursue, one per first observation, in
+    /// order.
+    fn choose(&mut self, starts: &[GoalObs], rng: &mut Rng) -> Vec<[f64; GOAL_SIZE]>;
 }
 
 /// HER's behaviour: pursue the task's desired goal.
@@ -16,7 +16,7 @@ pub trait BehaviourGoals: Send {
 pub struct TaskGoals;
 
 impl BehaviourGoals for TaskGoals {
-    fn choose(&mut self, start: &GoalObs, _rng: &mut Rng) -> [f64; GOAL_SIZE] {
-        start.desired_goal
+    fn choose(&mut self, starts: &[GoalObs], _rng: &mut Rng) -> Vec<[f64; GOAL_SIZE]> {
+        starts.iter().map(|s| s.desired_goal).collect()
     }
 }

@@ -1,15 +1,17 @@
 //! mamic-core: the learner. DDPG + Hindsight Experience Replay on tch (libtorch): the
 //! config tree and the per-scene presets, replay, relabelling and batches, the agent,
-//! rollouts, evaluation, the trainer, checkpoints, metrics and run directories, with
-//! the two plug-in points the curricula use: `goals::BehaviourGoals` (who picks each
-//! episode's goal) and `relabel::GoalRelabeler` (how a batch's goals are relabelled).
+//! rollouts, evaluation, the trainer, checkpoints, metrics and run directories, and the
+//! run's curriculum (`curriculum::Curriculum`: HER, the micro curriculum with its goal
+//! GAN, alpha-mix), made of `goals::BehaviourGoals` (who picks each episode's goal) and
+//! `relabel::GoalRelabeler` (how a batch's goals are relabelled).
 //!
-//! It builds on mamic-sim (the world), mamic-nn (networks, optimiser, checkpoint files)
-//! and mamic-util. It must not depend on the front ends (CLI, Python) or on mamic-io;
-//! the curriculum crates must not depend on it.
+//! It builds on mamic-sim (the world), mamic-nn (networks, optimiser, checkpoint files),
+//! mamic-goalgan (the goal GAN) and mamic-util. It must not depend on the front ends
+//! (CLI, Python) or on mamic-io; the curriculum crates must not depend on it.
 pub mod batch;
 pub mod bench;
 pub mod config;
+pub mod curriculum;
 pub mod ddpg;
 pub mod error;
 pub mod evaluate;

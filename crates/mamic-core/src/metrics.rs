@@ -2,6 +2,23 @@
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 
+/// One of a curriculum's own metrics columns (`curriculum::Curriculum::end_epoch`):
+/// None where the epoch gave it nothing to measure (written `nan`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MetricValue {
+    pub name: String,
+    pub value: Option<f64>,
+}
+
+impl MetricValue {
+    pub fn new(name: &str, value: Option<f64>) -> Self {
+        MetricValue {
+            name: name.into(),
+            value,
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MetricsRow {
     pub epoch: usize,
@@ -18,13 +35,16 @@ pub struct MetricsRow {
     /// Wall-clock seconds of this epoch, and since the run began (across resumes).
     pub epoch_seconds: f64,
     pub wall_seconds: f64,
+    /// The curriculum's columns, after the others (none for HER and DDPG).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub curriculum: Vec<MetricValue>,
 }
 
 pub const CSV_HEADER: &str = "epoch,env_steps,updates,test_success,train_success,mean_q,actor_loss,critic_loss,epoch_seconds,wall_seconds";
 
 impl MetricsRow {
     pub fn csv_line(&self) -> String {
-        format!(
+        let mut line = format!(
             "{},{},{},{},{},{},{},{},{:.3},{:.3}",
             self.epoch,
             self.env_steps,
@@ -36,12 +56,22 @@ impl MetricsRow {
             self.critic_loss,
             self.epoch_seconds,
             self.wall_seconds
-        )
+        );
+        for column in &self.curriculum {
+            let _ = write!(line, ",{}", column.value.unwrap_or(f64::NAN));
+        }
+        line
     }
 }
 
+/// The CSV: `CSV_HEADER`, then the curriculum's column names (those of the first row:
+/// a run's rows all have the same), then one line per row.
 pub fn csv(rows: &[MetricsRow]) -> String {
     let mut s = String::from(CSV_HEADER);
+    for column in rows.first().map_or(&[][..], |r| &r.curriculum[..]) {
+        s.push(',');
+        s.push_str(&column.name);
+    }
     s.push('\n');
     for r in rows {
         s.push_str(&r.csv_line());

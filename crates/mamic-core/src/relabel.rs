@@ -1,5 +1,7 @@
-//! How a sampled batch's goals are relabelled: the plug-in point for the curricula's
-//! goal-sampling strategies. HER (Andrychowicz et al. 2017) is the default.
+//! How a sampled batch's goals are relabelled: one half of a curriculum
+//! (`crate::curriculum`; the other half is `goals::BehaviourGoals`). HER (Andrychowicz et
+//! al. 2017) is the default, and the curricula's mixtures use its goals too
+//! ([`hindsight_goal`]).
 //!
 //! 'future' convention (baselines' `her_sampler.py`, the same set as SB3's): for a
 //! transition at t, the new goal is the achieved goal at t' uniform in t+1..=T, i.e.
@@ -34,17 +36,28 @@ impl HerRelabeler {
             probability: 1.0 - 1.0 / (1.0 + k),
         }
     }
+}
 
-    /// The achieved-goal index a relabelled goal of step t comes from.
-    fn source_index(&self, t: usize, horizon: usize, rng: &mut Rng) -> usize {
-        match self.strategy {
-            // t + 1 + floor(U * (T - t)): uniform over t+1..=T.
-            ReplayStrategy::Future => t + 1 + rng.below(horizon - t),
-            ReplayStrategy::Final => horizon,
-            ReplayStrategy::Episode => rng.below(horizon + 1),
-            ReplayStrategy::None => unreachable!("no relabelling"),
-        }
-    }
+/// The hindsight goal of transition `ix` by `strategy` (an achieved goal of the same
+/// episode), or None for `ReplayStrategy::None`.
+pub fn hindsight_goal(
+    strategy: ReplayStrategy,
+    store: &dyn EpisodeStore,
+    ix: &TransitionIndex,
+    rng: &mut Rng,
+) -> Option<([f64; GOAL_SIZE], GoalSource)> {
+    let (t, horizon) = (ix.t, store.horizon());
+    let source = match strategy {
+        // t + 1 + floor(U * (T - t)): uniform over t+1..=T.
+        ReplayStrategy::Future => t + 1 + rng.below(horizon - t),
+        ReplayStrategy::Final => horizon,
+        ReplayStrategy::Episode => rng.below(horizon + 1),
+        ReplayStrategy::None => return None,
+    };
+    Some((
+        store.achieved(ix.episode, source),
+        GoalSource::Achieved(source),
+    ))
 }
 
 impl GoalRelabeler for HerRelabeler {
@@ -54,22 +67,16 @@ impl GoalRelabeler for HerRelabeler {
         indices: &[TransitionIndex],
         rng: &mut Rng,
     ) -> Vec<([f64; GOAL_SIZE], GoalSource)> {
-        let horizon = store.horizon();
         indices
             .iter()
             .map(|ix| {
                 // One coin per row, drawn even when the strategy is None, keeps the
                 // random stream independent of the strategy.
                 let coin = rng.unit();
-                if self.strategy != ReplayStrategy::None && coin < self.probability {
-                    let source = self.source_index(ix.t, horizon, rng);
-                    (
-                        store.achieved(ix.episode, source),
-                        GoalSource::Achieved(source),
-                    )
-                } else {
-                    (store.goal(ix.episode), GoalSource::Behaviour)
-                }
+                (coin < self.probability)
+                    .then(|| hindsight_goal(self.strategy, store, ix, rng))
+                    .flatten()
+                    .unwrap_or((store.goal(ix.episode), GoalSource::Behaviour))
             })
             .collect()
     }

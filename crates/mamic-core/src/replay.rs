@@ -3,8 +3,9 @@
 //! by a `relabel::GoalRelabeler`) and rewards are recomputed by the scene's own batched `compute_reward`.
 //!
 //! An episode of T steps holds T+1 observations and achieved goals (index T is the state
-//! after the last step), T actions, one behaviour goal, and, for scenes whose reward needs
-//! it (receptor), T+1 activation flags (flag t+1 is the one after step t).
+//! after the last step), T actions, its behaviour goal (the goal it pursued) and the
+//! task's desired goal (they differ under a curriculum), and, for scenes whose reward
+//! needs it (receptor), T+1 activation flags (flag t+1 is the one after step t).
 use mamic_nn::checkpoint::{Array, Checkpoint};
 use mamic_sim::env::ACTION_SIZE;
 use mamic_util::rng::Rng;
@@ -18,10 +19,14 @@ pub const GOAL_SIZE: usize = 3;
 pub struct Episode {
     pub obs: Vec<f32>,
     pub achieved: Vec<f64>,
+    /// The behaviour goal: the one the policy was conditioned on.
     pub goal: [f64; GOAL_SIZE],
+    /// The task's desired goal of the episode (from its reset).
+    pub desired: [f64; GOAL_SIZE],
     pub actions: Vec<f32>,
     pub activated: Option<Vec<bool>>,
-    /// `is_success` at the last step.
+    /// Success at the last step, against the behaviour goal (for the task's goal this is
+    /// `is_success`).
     pub success: bool,
 }
 
@@ -34,7 +39,10 @@ pub trait EpisodeStore {
     /// Observation t in 0..=T of episode e.
     fn obs(&self, e: usize, t: usize) -> &[f32];
     fn achieved(&self, e: usize, t: usize) -> [f64; GOAL_SIZE];
+    /// The behaviour goal of episode e.
     fn goal(&self, e: usize) -> [f64; GOAL_SIZE];
+    /// The task's desired goal of episode e.
+    fn desired(&self, e: usize) -> [f64; GOAL_SIZE];
     fn action(&self, e: usize, t: usize) -> &[f32];
     /// The activation flag after step t-1 (t in 0..=T), where the scene has one.
     fn activated(&self, e: usize, t: usize) -> Option<bool>;
@@ -54,8 +62,10 @@ pub enum GoalSource {
     Behaviour,
     /// The achieved goal at this index of the same episode.
     Achieved(usize),
-    /// A goal from outside the episode (e.g. a curriculum's).
-    External,
+    /// The episode's desired goal (the task's).
+    Desired,
+    /// A goal a curriculum generated.
+    Generated,
 }
 
 /// Fresh episodes viewed as a store (the normaliser samples from them).
@@ -97,6 +107,9 @@ impl EpisodeStore for EpisodeSlice<'_> {
     fn goal(&self, e: usize) -> [f64; GOAL_SIZE] {
         self.episodes[e].goal
     }
+    fn desired(&self, e: usize) -> [f64; GOAL_SIZE] {
+        self.episodes[e].desired
+    }
     fn action(&self, e: usize, t: usize) -> &[f32] {
         &self.episodes[e].actions[t * ACTION_SIZE..(t + 1) * ACTION_SIZE]
     }
@@ -125,6 +138,7 @@ pub struct ReplayBuffer {
     obs: Vec<f32>,
     achieved: Vec<f64>,
     goals: Vec<f64>,
+    desired: Vec<f64>,
     actions: Vec<f32>,
     flags: Vec<bool>,
 }
@@ -145,6 +159,7 @@ impl ReplayBuffer {
             obs: Vec::new(),
             achieved: Vec::new(),
             goals: Vec::new(),
+            desired: Vec::new(),
             actions: Vec::new(),
             flags: Vec::new(),
         }
@@ -205,6 +220,7 @@ impl ReplayBuffer {
         self.achieved
             .resize(self.achieved.len() + (h + 1) * GOAL_SIZE, 0.0);
         self.goals.resize(self.goals.len() + GOAL_SIZE, 0.0);
+        self.desired.resize(self.desired.len() + GOAL_SIZE, 0.0);
         self.actions
             .resize(self.actions.len() + h * ACTION_SIZE, 0.0);
         if self.meta.has_flags {
@@ -218,6 +234,7 @@ impl ReplayBuffer {
         self.achieved[slot * (h + 1) * GOAL_SIZE..(slot + 1) * (h + 1) * GOAL_SIZE]
             .copy_from_slice(&ep.achieved);
         self.goals[slot * GOAL_SIZE..(slot + 1) * GOAL_SIZE].copy_from_slice(&ep.goal);
+        self.desired[slot * GOAL_SIZE..(slot + 1) * GOAL_SIZE].copy_from_slice(&ep.desired);
         self.actions[slot * h * ACTION_SIZE..(slot + 1) * h * ACTION_SIZE]
             .copy_from_slice(&ep.actions);
         if let Some(f) = &ep.activated {
@@ -228,9 +245,9 @@ impl ReplayBuffer {
 
 impl ReplayBuffer {
     /// Saves the stored episodes as `{prefix}.obs` [episodes, T+1, obs], `.achieved`
-    /// [episodes, T+1, 3], `.goals` [episodes, 3], `.actions` [episodes, T, 4] and
-    /// `.flags` [episodes, T+1] (empty where the scene has none), and the buffer's
-    /// bookkeeping as the metadata `{prefix}`.
+    /// [episodes, T+1, 3], `.goals` (behaviour) and `.desired` [episodes, 3], `.actions`
+    /// [episodes, T, 4] and `.flags` [episodes, T+1] (empty where the scene has none),
+    /// and the buffer's bookkeeping as the metadata `{prefix}`.
     pub fn save_into(&self, checkpoint: &mut Checkpoint, prefix: &str) {
         let (n, h, o) = (self.meta.len, self.meta.horizon, self.meta.obs_size);
         let flag_rows = if self.meta.has_flags { n } else { 0 };
@@ -245,6 +262,11 @@ impl ReplayBuffer {
             &name("goals"),
             &[n, GOAL_SIZE],
             Array::F64(self.goals.clone()),
+        );
+        checkpoint.put(
+            &name("desired"),
+            &[n, GOAL_SIZE],
+            Array::F64(self.desired.clone()),
         );
         checkpoint.put(
             &name("actions"),
@@ -267,11 +289,16 @@ impl ReplayBuffer {
     /// the file's, and every array must have the shape they and the stored episode count
     /// give. `flags_needed`: whether the scene's reward needs activation flags. A file
     /// whose arrays disagree with its own config is refused here, naming what differs.
+    ///
+    /// `behaviour_is_desired`: whether the run's behaviour goals are the task's (HER,
+    /// DDPG); only then may `.desired` be absent (a checkpoint written before episodes
+    /// kept their desired goal), and it is the behaviour goals.
     pub fn load_from(
         checkpoint: &Checkpoint,
         prefix: &str,
         fresh: &ReplayBuffer,
         flags_needed: bool,
+        behaviour_is_desired: bool,
         path: &Path,
     ) -> crate::error::Result<Self> {
         let name = |part: &str| format!("{prefix}.{part}");
@@ -315,20 +342,33 @@ impl ReplayBuffer {
         let (n, h, o) = (meta.len, meta.horizon, meta.obs_size);
         let flag_rows = if meta.has_flags { n } else { 0 };
         let needs = format!("storing {n} episodes of the config's scene");
+        let old_without_desired =
+            behaviour_is_desired && checkpoint.tensor(&name("desired")).is_none();
         for (part, shape) in [
             ("obs", vec![n, h + 1, o]),
             ("achieved", vec![n, h + 1, GOAL_SIZE]),
             ("goals", vec![n, GOAL_SIZE]),
+            ("desired", vec![n, GOAL_SIZE]),
             ("actions", vec![n, h, ACTION_SIZE]),
             ("flags", vec![flag_rows, h + 1]),
         ] {
+            if part == "desired" && old_without_desired {
+                continue;
+            }
             checkpoint.check_shape(path, &name(part), &shape, &needs)?;
         }
+        let goals = checkpoint.f64(path, &name("goals"))?.to_vec();
+        let desired = if old_without_desired {
+            goals.clone()
+        } else {
+            checkpoint.f64(path, &name("desired"))?.to_vec()
+        };
         Ok(ReplayBuffer {
             meta,
             obs: checkpoint.f32(path, &name("obs"))?.to_vec(),
             achieved: checkpoint.f64(path, &name("achieved"))?.to_vec(),
-            goals: checkpoint.f64(path, &name("goals"))?.to_vec(),
+            goals,
+            desired,
             actions: checkpoint.f32(path, &name("actions"))?.to_vec(),
             flags: checkpoint.bools(path, &name("flags"))?.to_vec(),
         })
@@ -358,6 +398,13 @@ impl EpisodeStore for ReplayBuffer {
             self.goals[e * GOAL_SIZE],
             self.goals[e * GOAL_SIZE + 1],
             self.goals[e * GOAL_SIZE + 2],
+        ]
+    }
+    fn desired(&self, e: usize) -> [f64; GOAL_SIZE] {
+        [
+            self.desired[e * GOAL_SIZE],
+            self.desired[e * GOAL_SIZE + 1],
+            self.desired[e * GOAL_SIZE + 2],
         ]
     }
     fn action(&self, e: usize, t: usize) -> &[f32] {

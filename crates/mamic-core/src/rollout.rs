@@ -93,16 +93,17 @@ impl<E: GoalEnv> RolloutWorkers<E> {
         let starts = self
             .envs
             .reset_each(&seeds.iter().map(|&s| Some(s)).collect::<Vec<_>>());
-        let behaviour: Vec<[f64; GOAL_SIZE]> =
-            starts.iter().map(|s| goals.choose(s, rng)).collect();
+        let behaviour = goals.choose(&starts, rng);
+        assert_eq!(behaviour.len(), n, "one behaviour goal per environment");
         let goal_rows: Vec<f64> = behaviour.iter().flatten().copied().collect();
         let mut episodes: Vec<Episode> = starts
             .iter()
             .zip(&behaviour)
-            .map(|(_, g)| Episode {
+            .map(|(s, g)| Episode {
                 obs: Vec::with_capacity((self.horizon + 1) * obs_size),
                 achieved: Vec::with_capacity((self.horizon + 1) * GOAL_SIZE),
                 goal: *g,
+                desired: s.desired_goal,
                 actions: Vec::with_capacity(self.horizon * ACTION_SIZE),
                 activated: None,
                 success: false,

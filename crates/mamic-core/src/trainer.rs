@@ -4,17 +4,22 @@
 //! `updates_per_cycle` gradient steps and moves the targets once; each epoch ends with
 //! deterministic test episodes on the task's own goals.
 //!
+//! The run's curriculum (`crate::curriculum`: HER, or a micro curriculum) chooses the
+//! training episodes' goals, relabels the batches, learns from the episodes and between
+//! updates, and takes its step at the end of each epoch.
+//!
 //! Everything that decides the future of a run (networks, targets, optimiser moments,
-//! normalisers, replay buffer, the random number generator, counters) is in `checkpoint()`, so that a
-//! resumed run continues exactly as one that never stopped.
+//! normalisers, replay buffer, the curriculum, the random number generator, counters) is
+//! in `checkpoint()`, so that a resumed run continues exactly as one that never stopped.
 use crate::batch::sample_transitions;
 use crate::config::{Algo, DeviceName, TrainConfig};
+use crate::curriculum::{self, Curriculum};
 use crate::ddpg::{Ddpg, UpdateStats};
 use crate::error::{CoreError, Result};
 use crate::evaluate::evaluate;
-use crate::goals::{BehaviourGoals, TaskGoals};
+use crate::goals::BehaviourGoals;
 use crate::metrics::MetricsRow;
-use crate::relabel::{GoalRelabeler, HerRelabeler};
+use crate::relabel::GoalRelabeler;
 use crate::replay::{EpisodeSlice, ReplayBuffer};
 use crate::rollout::{Exploration, RolloutWorkers};
 use mamic_nn::checkpoint::Checkpoint;
@@ -30,6 +35,7 @@ const STREAM_LEARNER: u64 = 1;
 const STREAM_NETWORKS: u64 = 2;
 const STREAM_TRAIN_EPISODES: u64 = 3;
 const STREAM_TEST_EPISODES: u64 = 4;
+const STREAM_CURRICULUM: u64 = 5;
 
 /// Counters and history that travel with the checkpoint.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -52,6 +58,8 @@ pub struct CycleReport {
     pub cycles: usize,
     pub env_steps: u64,
     pub seconds_in_epoch: f64,
+    /// The curriculum's alpha, where it has one.
+    pub alpha: Option<f64>,
 }
 
 pub struct Trainer<E: GoalEnv> {
@@ -59,8 +67,7 @@ pub struct Trainer<E: GoalEnv> {
     workers: RolloutWorkers<E>,
     agent: Ddpg,
     buffer: ReplayBuffer,
-    relabeler: Box<dyn GoalRelabeler>,
-    goals: Box<dyn BehaviourGoals>,
+    curriculum: Box<dyn Curriculum>,
     rng: Rng,
     progress: Progress,
     /// Sees the training rollouts step by step (a live view); never changes them.
@@ -71,7 +78,7 @@ pub struct Trainer<E: GoalEnv> {
 pub type RolloutObserver<E> = Box<dyn FnMut(&VecEnv<E>) + Send>;
 
 /// The trainer's own metadata entry (`trainer`) in a checkpoint; the agent, the replay
-/// buffer and (later) the curriculum save their own parts beside it.
+/// buffer and the curriculum save their own parts beside it.
 #[derive(Serialize, Deserialize)]
 struct TrainerMeta {
     /// "latest" (the whole training state) or "best" (the policy alone).
@@ -85,6 +92,7 @@ struct TrainerMeta {
 const TRAINER_PART: &str = "trainer";
 const AGENT_PART: &str = "agent";
 const REPLAY_PART: &str = "replay";
+const CURRICULUM_PART: &str = "curriculum";
 
 /// Which checkpoint: `Latest` carries the whole training state, `Best` only the policy.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -142,30 +150,25 @@ impl<E: GoalEnv> Trainer<E> {
         );
         agent.use_threads(config.run.torch_threads);
         let buffer = ReplayBuffer::new(config.replay.buffer_size, workers.horizon(), obs_size);
-        let relabeler: Box<dyn GoalRelabeler> = Box::new(HerRelabeler {
-            strategy: config.replay.strategy,
-            probability: config.relabel_probability(),
-        });
+        let curriculum = curriculum::for_config(
+            &config,
+            curriculum::Setting {
+                region: workers.envs().envs()[0].goal_region(),
+                gan_seed: derive_seed(config.run.seed, STREAM_CURRICULUM),
+                device,
+                gemm_crate: agent.uses_gemm_crate(),
+            },
+        )?;
         Ok(Trainer {
             rng: Rng::new(derive_seed(config.run.seed, STREAM_LEARNER)),
             config,
             workers,
             agent,
             buffer,
-            relabeler,
-            goals: Box::new(TaskGoals),
+            curriculum,
             progress: Progress::default(),
             rollout_observer: None,
         })
-    }
-
-    /// Replaces HER's relabelling (a curriculum's goal-sampling strategy).
-    pub fn set_relabeler(&mut self, relabeler: Box<dyn GoalRelabeler>) {
-        self.relabeler = relabeler;
-    }
-    /// Replaces the choice of behaviour goals (a curriculum's goal generator).
-    pub fn set_behaviour_goals(&mut self, goals: Box<dyn BehaviourGoals>) {
-        self.goals = goals;
     }
 
     /// Shows the training rollouts to `observer` (e.g. a live view), or stops showing them
@@ -218,7 +221,7 @@ impl<E: GoalEnv> Trainer<E> {
         let result = self.workers.run(
             &self.agent,
             &seeds,
-            self.goals.as_mut(),
+            self.curriculum.as_mut() as &mut dyn BehaviourGoals,
             Some(exploration),
             false,
             &mut self.rng,
@@ -229,7 +232,7 @@ impl<E: GoalEnv> Trainer<E> {
         let episodes = result.episodes;
         self.progress.train_episodes += episodes.len() as u64;
         self.progress.env_steps += (episodes.len() * self.workers.horizon()) as u64;
-        self.goals.observe(&episodes);
+        self.curriculum.observe(&episodes);
         self.buffer.store(&episodes, &mut self.rng);
         // baselines: T x (episodes) relabelled transitions from the new episodes feed the normalisers.
         let workers = &self.workers;
@@ -238,7 +241,7 @@ impl<E: GoalEnv> Trainer<E> {
         let batch = sample_transitions(
             &EpisodeSlice::new(&episodes),
             samples,
-            self.relabeler.as_mut(),
+            self.curriculum.as_mut() as &mut dyn GoalRelabeler,
             &reward,
             &mut self.rng,
         )?;
@@ -253,7 +256,7 @@ impl<E: GoalEnv> Trainer<E> {
         let batch = sample_transitions(
             &self.buffer,
             self.config.ddpg.batch_size,
-            self.relabeler.as_mut(),
+            self.curriculum.as_mut() as &mut dyn GoalRelabeler,
             &reward,
             &mut self.rng,
         )?;
@@ -272,6 +275,8 @@ impl<E: GoalEnv> Trainer<E> {
                 });
             }
         }
+        self.curriculum
+            .after_update(self.progress.epochs_done + 1, self.progress.updates)?;
         Ok(stats)
     }
 
@@ -324,9 +329,11 @@ impl<E: GoalEnv> Trainer<E> {
                 cycles: schedule.cycles_per_epoch,
                 env_steps: self.progress.env_steps,
                 seconds_in_epoch: started.elapsed().as_secs_f64(),
+                alpha: self.curriculum.alpha(),
             });
         }
         let (test_success, mean_q) = self.test()?;
+        let curriculum = self.curriculum.end_epoch();
         let epoch_seconds = started.elapsed().as_secs_f64();
         self.progress.epochs_done += 1;
         self.progress.wall_seconds += epoch_seconds;
@@ -348,6 +355,7 @@ impl<E: GoalEnv> Trainer<E> {
             critic_loss: mean(critic_sum),
             epoch_seconds,
             wall_seconds: self.progress.wall_seconds,
+            curriculum,
         };
         self.progress.metrics.push(row.clone());
         Ok(row)
@@ -376,6 +384,7 @@ impl<E: GoalEnv> Trainer<E> {
         self.agent.save_into(&mut ck, AGENT_PART, latest);
         if latest {
             self.buffer.save_into(&mut ck, REPLAY_PART);
+            self.curriculum.save_into(&mut ck, CURRICULUM_PART);
         }
         let meta = TrainerMeta {
             kind: kind.name().into(),
@@ -437,8 +446,15 @@ impl<E: GoalEnv> Trainer<E> {
         trainer.rng = Rng::from_state(meta.rng);
         if latest {
             let flags_needed = trainer.workers.reward_needs_flags();
-            trainer.buffer =
-                ReplayBuffer::load_from(ck, REPLAY_PART, &trainer.buffer, flags_needed, path)?;
+            trainer.buffer = ReplayBuffer::load_from(
+                ck,
+                REPLAY_PART,
+                &trainer.buffer,
+                flags_needed,
+                !trainer.config.algo.is_curriculum(),
+                path,
+            )?;
+            trainer.curriculum.load_from(ck, CURRICULUM_PART, path)?;
         }
         Ok(trainer)
     }
@@ -448,6 +464,9 @@ impl<E: GoalEnv> Trainer<E> {
         match self.config.algo {
             Algo::Her => "DDPG+HER",
             Algo::Ddpg => "DDPG",
+            Algo::MicroG => "DDPG+micro-g",
+            Algo::MicroSg => "DDPG+micro-sg",
+            Algo::AlphaMix => "DDPG+alpha-mix",
         }
     }
 }

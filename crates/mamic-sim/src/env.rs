@@ -12,7 +12,7 @@ use crate::arm_model::ArmModel;
 use crate::error::{Result, SimError};
 use crate::kinematics::{self, IkSettings};
 use crate::reach::{vertical_gripper, Reach};
-use crate::scene::{sample_reset, SceneConfig, SceneKind, SceneParams};
+use crate::scene::{sample_reset, Region, SceneConfig, SceneKind, SceneParams};
 use crate::snapshot::{SceneSnapshot, ShapeInstance, ShapeKind};
 use crate::world::{ObjectState, World, WorldState, ENV_DT, SUBSTEPS};
 use mamic_util::rng::Rng;
@@ -91,6 +91,11 @@ pub trait GoalEnv: Send {
         desired: &[f64],
         info: &RewardInfo,
     ) -> Result<Vec<f64>>;
+    /// The box where goals can be achieved and every task goal lies (a curriculum maps
+    /// its generated goals into it); None where the environment does not say.
+    fn goal_region(&self) -> Option<Region> {
+        None
+    }
 }
 
 /// Sparse reward of one row: 0 if the goal is within the threshold (and, in the
@@ -552,6 +557,13 @@ impl GoalEnv for FetchEnv {
             achieved,
             desired,
             info,
+        )
+    }
+
+    fn goal_region(&self) -> Option<Region> {
+        Some(
+            self.params
+                .goal_region(self.initial_grip, self.height_offset),
         )
     }
 }

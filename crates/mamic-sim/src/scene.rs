@@ -179,8 +179,9 @@ impl ObjectShape {
     }
 }
 
-/// An axis-aligned box region (world coordinates) the gripper may start in.
-#[derive(Clone, Copy, Debug)]
+/// An axis-aligned box region (world coordinates): where the gripper may start, or where
+/// goals lie ([`SceneParams::goal_region`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Region {
     pub lo: [f64; 3],
     pub hi: [f64; 3],
@@ -306,6 +307,34 @@ impl SceneParams {
     pub fn base_position(&self) -> [f64; 3] {
         [0.2869 + self.base_slide_x, 0.2641 + 0.48, 0.0]
     }
+
+    /// The feasible goal region: where this scene's goals can be achieved, a box that
+    /// holds every goal `sample_reset` draws (`gripper` and `height` as there). Object
+    /// scenes: over the table top, at the object's resting height (push, slide and their
+    /// variants: a flat box, `lo[2] == hi[2]`) or up to [`AIR_GOAL_HEIGHT`] above it
+    /// (pick-and-place, receptor); reach: the cube around the gripper's start its goals
+    /// come from. It is the whole table and not just the box the task's goals come from,
+    /// because a curriculum's goals start from where the object already goes: in the hard
+    /// scenes the object starts outside the target box.
+    pub fn goal_region(&self, gripper: [f64; 3], height: f64) -> Region {
+        if self.kind == SceneKind::Reach {
+            let r = 0.15;
+            return Region {
+                lo: gripper.map(|g| g - r),
+                hi: gripper.map(|g| g + r),
+            };
+        }
+        let (c, h) = (self.table.center, self.table.half_extents);
+        let lift = if self.air_probability > 0.0 || self.kind == SceneKind::Receptor {
+            AIR_GOAL_HEIGHT
+        } else {
+            0.0
+        };
+        Region {
+            lo: [c[0] - h[0], c[1] - h[1], height],
+            hi: [c[0] + h[0], c[1] + h[1], height + lift],
+        }
+    }
 }
 
 /// What a reset draws: where the object, the goal and the receptor are.
@@ -407,5 +436,41 @@ pub fn sample_reset(p: &SceneParams, rng: &mut Rng, gripper: [f64; 3], height: f
         goal,
         receptor,
         gripper_start,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::FetchEnv;
+
+    #[test]
+    fn every_sampled_goal_lies_in_the_scene_goal_region() {
+        let mut configs: Vec<SceneConfig> =
+            SceneKind::ALL.into_iter().map(SceneConfig::new).collect();
+        configs.push(SceneConfig::new(SceneKind::PickAndPlace).with_air_goals(AirGoals::Always));
+        for config in configs {
+            let env = FetchEnv::new(config.clone());
+            let (gripper, height) = (env.initial_gripper_position(), env.height_offset());
+            let region = env.params().goal_region(gripper, height);
+            assert!(
+                (0..3).all(|i| region.lo[i] <= region.hi[i]),
+                "{}: {region:?}",
+                config.label()
+            );
+            let flat = region.lo[2] == region.hi[2];
+            let expect_flat = config.kind.has_object()
+                && !matches!(config.kind, SceneKind::PickAndPlace | SceneKind::Receptor);
+            assert_eq!(flat, expect_flat, "{}: {region:?}", config.label());
+            let mut rng = Rng::new(7);
+            for _ in 0..10_000 {
+                let goal = sample_reset(env.params(), &mut rng, gripper, height).goal;
+                assert!(
+                    (0..3).all(|i| region.lo[i] <= goal[i] && goal[i] <= region.hi[i]),
+                    "{}: goal {goal:?} outside {region:?}",
+                    config.label()
+                );
+            }
+        }
     }
 }

@@ -83,6 +83,13 @@ impl GoalEnv for PointMass {
     ) -> mamic_sim::Result<Vec<f64>> {
         mamic_sim::env::compute_reward_batch(THRESHOLD, false, achieved, desired, info)
     }
+    /// The cube: where goals are drawn and the mass can go.
+    fn goal_region(&self) -> Option<mamic_sim::scene::Region> {
+        Some(mamic_sim::scene::Region {
+            lo: [-1.0; 3],
+            hi: [1.0; 3],
+        })
+    }
 }
 
 /// A small, fast config for the point mass.

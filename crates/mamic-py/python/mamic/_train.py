@@ -88,7 +88,11 @@ def _failure(command, result):
 def train(scene, algo="her", epochs=None, seed=None, workers=None, config=None, out=None, overrides=None, quiet=True):
     """Trains with the Rust learner and returns the metrics, one dict per epoch.
 
-    ``config``: a TOML file path; ``overrides``: {"section.field": value} (``--set``).
+    ``algo``: ``her``, ``ddpg``, or a micro curriculum: ``micro-g``, ``micro-sg``,
+    ``alpha-mix`` (as ``mamic train --algo``; their metrics add ``alpha``,
+    ``gen_success``, ``gen_feasible``, ``gen_to_desired`` and ``gen_to_achieved``).
+    ``config``: a TOML file path; ``overrides``: {"section.field": value} (``--set``),
+    e.g. {"curriculum.gan_iterations": 50}.
     Raises RuntimeError with the trainer's message when it fails."""
     # Always name the run directory, so that the metrics are read from where they were written.
     run_dir = Path(out) if out is not None else Path("runs") / f"{scene}-{algo}-seed{seed or 0}"

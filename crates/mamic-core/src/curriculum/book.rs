@@ -1,0 +1,159 @@
+//! What the alpha curricula (micro-g, micro-sg, alpha-mix) record, and the metrics
+//! columns they report from it: the goal pools, the alpha schedule, and the epoch's
+//! generated behaviour goals with their successes.
+use super::alpha::AlphaSchedule;
+use super::pool::GoalPools;
+use super::region::FeasibleRegion;
+use crate::config::CurriculumConfig;
+use crate::error::Result;
+use crate::metrics::MetricValue;
+use crate::replay::{Episode, GOAL_SIZE};
+use mamic_nn::checkpoint::Checkpoint;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The metrics columns of an alpha curriculum, in order:
+/// - `alpha`: the alpha the epoch ran with (a rise at its end shows in the next row);
+/// - `gen_success`: the share of the epoch's training episodes with a generated
+///   behaviour goal that were successful against it at their last step;
+/// - `gen_feasible`: the share of those goals inside the scene's feasible goal region;
+/// - `gen_to_desired`, `gen_to_achieved`: the mean, over those goals, of the distance
+///   (m) to the nearest goal of the desired (resp. final achieved) goal pool: near 0
+///   where the generated goals lie among the task's goals (resp. where the policy's
+///   episodes end).
+///
+/// An epoch without generated goals gives `nan` for all but alpha.
+pub const COLUMNS: [&str; 5] = [
+    "alpha",
+    "gen_success",
+    "gen_feasible",
+    "gen_to_desired",
+    "gen_to_achieved",
+];
+
+/// The epoch's generated behaviour goals and how many of their episodes succeeded.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+struct EpochGoals {
+    goals: Vec<[f64; GOAL_SIZE]>,
+    successes: usize,
+}
+
+/// The part of the checkpoint's metadata beside the pools' arrays.
+#[derive(Serialize, Deserialize)]
+struct BookMeta {
+    schedule: AlphaSchedule,
+    epoch: EpochGoals,
+}
+
+pub struct GoalBook {
+    pub region: FeasibleRegion,
+    pub pools: GoalPools,
+    pub schedule: AlphaSchedule,
+    epoch: EpochGoals,
+}
+
+impl GoalBook {
+    pub fn new(config: &CurriculumConfig, region: FeasibleRegion) -> Self {
+        GoalBook {
+            region,
+            pools: GoalPools::new(config.pool_size),
+            schedule: AlphaSchedule::new(config),
+            epoch: EpochGoals::default(),
+        }
+    }
+
+    /// Keeps a round's goals in the pools and, where their behaviour goals were
+    /// generated (`generated`), the goals and successes for the epoch's metrics.
+    pub fn observe(&mut self, episodes: &[Episode], generated: bool) {
+        self.pools.observe(episodes);
+        if generated {
+            for ep in episodes {
+                self.epoch.goals.push(ep.goal);
+                self.epoch.successes += ep.success as usize;
+            }
+        }
+    }
+
+    /// The epoch's metrics (`COLUMNS`), then the schedule's step.
+    pub fn end_epoch(&mut self) -> Vec<MetricValue> {
+        let epoch = std::mem::take(&mut self.epoch);
+        let n = epoch.goals.len();
+        let share = |count: usize| (n > 0).then(|| count as f64 / n as f64);
+        let success = share(epoch.successes);
+        let feasible = share(
+            epoch
+                .goals
+                .iter()
+                .filter(|g| self.region.contains(g))
+                .count(),
+        );
+        let values = vec![
+            MetricValue::new(COLUMNS[0], Some(self.schedule.alpha())),
+            MetricValue::new(COLUMNS[1], success),
+            MetricValue::new(COLUMNS[2], feasible),
+            MetricValue::new(
+                COLUMNS[3],
+                mean_nearest(&epoch.goals, self.pools.desired.flat()),
+            ),
+            MetricValue::new(
+                COLUMNS[4],
+                mean_nearest(&epoch.goals, self.pools.achieved.flat()),
+            ),
+        ];
+        self.schedule.end_epoch(success);
+        values
+    }
+
+    /// Saves the pools (`{prefix}.pools`) and the schedule and epoch (metadata `{prefix}`).
+    pub fn save_into(&self, checkpoint: &mut Checkpoint, prefix: &str) {
+        self.pools.save_into(checkpoint, &format!("{prefix}.pools"));
+        let meta = BookMeta {
+            schedule: self.schedule.clone(),
+            epoch: self.epoch.clone(),
+        };
+        checkpoint.put_meta(
+            prefix,
+            serde_json::to_value(meta).expect("curriculum metadata serialises"),
+        );
+    }
+
+    pub fn load_from(&mut self, checkpoint: &Checkpoint, prefix: &str, path: &Path) -> Result<()> {
+        let meta: BookMeta = checkpoint.meta(path, prefix)?;
+        self.pools
+            .load_from(checkpoint, &format!("{prefix}.pools"), path)?;
+        self.schedule = meta.schedule;
+        self.epoch = meta.epoch;
+        Ok(())
+    }
+}
+
+/// The mean over `goals` of the Euclidean distance to the nearest goal of `pool` (flat
+/// rows of 3); None if either is empty.
+fn mean_nearest(goals: &[[f64; GOAL_SIZE]], pool: &[f64]) -> Option<f64> {
+    if goals.is_empty() || pool.is_empty() {
+        return None;
+    }
+    let total: f64 = goals
+        .iter()
+        .map(|g| {
+            pool.chunks_exact(GOAL_SIZE)
+                .map(|p| (0..GOAL_SIZE).map(|i| (g[i] - p[i]).powi(2)).sum::<f64>())
+                .fold(f64::INFINITY, f64::min)
+                .sqrt()
+        })
+        .sum();
+    Some(total / goals.len() as f64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_nearest_distance_is_to_the_closest_pool_goal() {
+        let pool = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0];
+        let mean = mean_nearest(&[[0.0, 3.0, 0.0], [0.9, 0.0, 0.0]], &pool).unwrap();
+        assert!((mean - 1.55).abs() < 1e-12, "{mean}");
+        assert_eq!(mean_nearest(&[], &pool), None);
+    }
+}

@@ -1,0 +1,118 @@
+//! The curriculum of a run: one object, owned by the trainer and built from the config
+//! (`algo` and the `[curriculum]` section), that decides
+//!
+//! - the behaviour goal of each new training episode (`goals::BehaviourGoals`),
+//! - how sampled batches are relabelled (`relabel::GoalRelabeler`),
+//! - what it learns from finished training episodes ([`Curriculum::observe`]) and
+//!   between updates ([`Curriculum::after_update`]: the goal GAN's training),
+//! - what happens at the end of an epoch, and the metrics columns it reports then
+//!   ([`Curriculum::end_epoch`]: the alpha step),
+//! - its own part of the latest checkpoint ([`Curriculum::save_into`] / `load_from`), so
+//!   that a resumed run goes on as one that never stopped.
+//!
+//! `her` and `ddpg` are the plain curriculum ([`her::Her`]); `micro-g` and `micro-sg`
+//! the micro curriculum with the goal GAN ([`micro::Micro`]); `alpha-mix` its GAN-free
+//! control ([`alpha_mix::AlphaMix`]). The three share the goal pools, the alpha schedule
+//! and the metrics ([`book::GoalBook`]), in the scene's feasible goal region
+//! ([`region::FeasibleRegion`]).
+pub mod alpha;
+pub mod alpha_mix;
+pub mod book;
+pub mod her;
+pub mod micro;
+pub mod pool;
+pub mod region;
+
+use crate::config::{Algo, TrainConfig};
+use crate::error::{CoreError, Result};
+use crate::goals::BehaviourGoals;
+use crate::metrics::MetricValue;
+use crate::relabel::{GoalRelabeler, HerRelabeler};
+use crate::replay::Episode;
+use mamic_nn::checkpoint::Checkpoint;
+use mamic_sim::scene::Region;
+use std::path::Path;
+
+/// A run's curriculum (see the module doc). Every method but the two halves it is made
+/// of has a default that does nothing, which is HER's.
+pub trait Curriculum: BehaviourGoals + GoalRelabeler {
+    /// A round of finished training episodes, in the order their goals were chosen.
+    fn observe(&mut self, _episodes: &[Episode]) {}
+
+    /// After each gradient step of the learner: `updates` counts the run's steps so far,
+    /// `epoch` is the one under way (for errors).
+    fn after_update(&mut self, _epoch: usize, _updates: u64) -> Result<()> {
+        Ok(())
+    }
+
+    /// The end of a training epoch: its metrics columns (empty for HER: metrics.csv
+    /// keeps its columns), then the curriculum's own step.
+    fn end_epoch(&mut self) -> Vec<MetricValue> {
+        Vec::new()
+    }
+
+    /// The current alpha, where the curriculum has one (for progress displays).
+    fn alpha(&self) -> Option<f64> {
+        None
+    }
+
+    /// Writes its state under `prefix` (latest checkpoints only: a best checkpoint is
+    /// the policy alone).
+    fn save_into(&self, _checkpoint: &mut Checkpoint, _prefix: &str) {}
+
+    /// Reads what `save_into` wrote into a curriculum built from the same config.
+    fn load_from(&mut self, _checkpoint: &Checkpoint, _prefix: &str, _path: &Path) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// What the curriculum is built with besides the config.
+pub struct Setting {
+    /// The scene's feasible goal region (`GoalEnv::goal_region`).
+    pub region: Option<Region>,
+    /// The GAN's seed (its initial weights and random stream).
+    pub gan_seed: u64,
+    pub device: tch::Device,
+    /// Whether the agent computes on the `gemm` crate (the GAN follows it).
+    pub gemm_crate: bool,
+}
+
+/// The curriculum of `config.algo`.
+pub fn for_config(config: &TrainConfig, setting: Setting) -> Result<Box<dyn Curriculum>> {
+    let her = HerRelabeler {
+        strategy: config.replay.strategy,
+        probability: config.relabel_probability(),
+    };
+    if !config.algo.is_curriculum() {
+        return Ok(Box::new(her::Her { relabeler: her }));
+    }
+    let region = setting.region.ok_or_else(|| {
+        CoreError::Invalid(format!(
+            "--algo {}: the environment gives no feasible goal region for the curriculum's goals",
+            config.algo.name()
+        ))
+    })?;
+    let region = region::FeasibleRegion::new(region)?;
+    let c = &config.curriculum;
+    let others = match config.algo {
+        Algo::MicroG => micro::MicroGoals::Generated,
+        Algo::MicroSg => micro::MicroGoals::Desired,
+        Algo::AlphaMix => {
+            return Ok(Box::new(alpha_mix::AlphaMix {
+                book: book::GoalBook::new(c, region),
+                relabeler: her,
+            }))
+        }
+        Algo::Her | Algo::Ddpg => unreachable!("the plain curriculum is built above"),
+    };
+    let mut micro = micro::Micro::new(
+        c,
+        config.replay.strategy,
+        others,
+        region,
+        setting.gan_seed,
+        setting.device,
+    )?;
+    micro.use_gemm_crate(setting.gemm_crate);
+    Ok(Box::new(micro))
+}
