@@ -83,6 +83,31 @@ def test_train_runs_the_micro_curriculum_like_the_cli(tmp_path):
         mamic.train("push_hard", algo="micro-x", epochs=1, out=tmp_path / "never")
 
 
+def test_train_receptor_runs_mamic_like_the_cli(tmp_path):
+    out = tmp_path / "receptor-mamic"
+    # The preset's algorithm (MaMiC) with F from 30 cached demonstrations, 2 epochs of 2
+    # cycles, the first stage handed on after one epoch.
+    overrides = {
+        "schedule.cycles_per_epoch": 2,
+        "schedule.test_episodes_per_worker": 2,
+        "stages.demos": 30,
+        "stages.cache_dir": str(tmp_path / "cache"),
+        "stages.advance_success": 0.0,
+        "stages.advance_epochs": 1,
+        "curriculum.gan_every_updates": 30,
+        "curriculum.gan_iterations": 10,
+    }
+    metrics = mamic.train("receptor", epochs=2, seed=1, workers=1, out=out, overrides=overrides)
+    assert [m["stage"] for m in metrics] == [1, 2], metrics
+    assert all(0 <= m["subgoal_1"] <= 1 and 0 <= m["subgoal_2"] <= 1 for m in metrics), metrics
+    assert 'algo = "mamic"' in (out / "config.toml").read_text()
+    result = mamic.evaluate(out, episodes=2, seed=3)
+    assert result["episodes"] == 2 and 0 <= result["success_rate"] <= 1, result
+    # A staged policy is not a plain observation -> action map: load says so.
+    with pytest.raises(ValueError, match="MaMiC policy"):
+        mamic.load(out)
+
+
 def test_trainer_errors_are_raised_with_the_trainer_s_message(tmp_path):
     with pytest.raises(RuntimeError, match="unknown scene"):
         mamic.train("pusj", epochs=1, out=tmp_path / "never")
@@ -193,3 +218,18 @@ def test_a_failing_trainer_raises_its_error_not_its_last_stderr_line(tmp_path, m
         "mamic train panicked at crates/mamic-core/src/replay.rs:170:13: assertion `left == right` failed: "
         "episode length differs from the buffer's horizon left: 200 right: 160"
     )
+
+
+def test_extract_gives_f_and_its_tables_like_the_cli(tmp_path):
+    import subprocess
+
+    from mamic._train import _binary
+
+    demos = tmp_path / "receptor.mcap"
+    subprocess.run([_binary(), "demo", "receptor", "--episodes", "30", "-o", str(demos)], check=True, capture_output=True)
+    result = mamic.extract(demos, tmp_path / "f", subgoals=2)
+    assert result["model"].is_file() and (tmp_path / "f" / "fig4.png").is_file()
+    assert [row["subgoal"] for row in result["stats"]] == ["1", "2", "any"], result["stats"]
+    assert all(float(row["mean_error_m"]) > 0 for row in result["f_error"]), result["f_error"]
+    with pytest.raises(RuntimeError, match="--force"):
+        mamic.extract(demos, tmp_path / "f", subgoals=2)

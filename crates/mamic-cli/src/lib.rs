@@ -1,8 +1,10 @@
 //! The `mamic` command line, as a library so that end-to-end tests can drive it in-process.
 //!
 //! A front end: it parses arguments, shows progress and prints results, and calls
-//! mamic-core (train, eval, bench learner), mamic-sim (scenes, experts, bench sim) and
-//! mamic-io (render, record, demo). It holds no learning or physics logic of its own.
+//! mamic-core (train, eval, bench learner), mamic-sim (scenes, experts, bench sim),
+//! mamic-io (render, record, demo) and mamic-subgoals (extract, and the cache of the
+//! sub-goal extractor F that MaMiC training uses: [`extract::prepare_subgoal_model`]).
+//! It holds no learning or physics logic of its own.
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -16,6 +18,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 mod bench;
+pub mod extract;
 mod live;
 mod train;
 
@@ -71,6 +74,9 @@ enum Command {
         #[command(flatten)]
         live: live::LiveArgs,
     },
+    /// Extract sub-goals from demonstrations (gradient-ratio peaks), train the sub-goal
+    /// extractor F on them, and write F, statistics, F's held-out error and Fig. 4.
+    Extract(extract::ExtractArgs),
     /// Train a policy (DDPG + HER by default) and write a run directory.
     Train(train::TrainArgs),
     /// Evaluate a trained policy on deterministic episodes.
@@ -221,6 +227,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Bench {
             what: BenchWhat::Soak { steps, seed },
         } => bench::soak(steps, seed),
+        Command::Extract(args) => extract::extract_verb(args),
         Command::Train(args) => train::train(args),
         Command::Eval(args) => train::eval(args),
     }
@@ -242,19 +249,8 @@ fn demo(config: &SceneConfig, episodes: u64, seed: u64, out: &Path) -> Result<()
         bail!("--episodes must be at least 1");
     }
     check_output("-o", out, &[&MCAP], &[])?;
-    let mut env = FetchEnv::new(config.clone());
-    let mut expert = expert_for(config.kind);
-    let bar = progress(episodes, "demo");
-    let mut demos = Vec::with_capacity(episodes as usize);
-    let mut successes = 0;
-    for i in 0..episodes {
-        let t = run_episode(&mut env, expert.as_mut(), seed + i)?;
-        successes += t.succeeded() as u64;
-        demos.push(t);
-        bar.inc(1);
-        bar.set_message(format!("success {:.3}", successes as f64 / (i + 1) as f64));
-    }
-    bar.finish();
+    let demos = expert_demos(config, episodes, seed, true)?;
+    let successes = demos.iter().filter(|t| t.succeeded()).count();
     mamic_io::demo_io::write_demos(out, &demos)
         .with_context(|| format!("writing demonstrations to {}", out.display()))?;
     println!(
@@ -265,6 +261,34 @@ fn demo(config: &SceneConfig, episodes: u64, seed: u64, out: &Path) -> Result<()
         out.display()
     );
     Ok(())
+}
+
+/// The scripted expert's episodes of seeds `seed..seed + episodes`, with a progress bar
+/// (and the success rate so far) where `show_progress`.
+pub(crate) fn expert_demos(
+    config: &SceneConfig,
+    episodes: u64,
+    seed: u64,
+    show_progress: bool,
+) -> Result<Vec<mamic_sim::Trajectory>> {
+    let mut env = FetchEnv::new(config.clone());
+    let mut expert = expert_for(config.kind);
+    let bar = if show_progress {
+        progress(episodes, "demo")
+    } else {
+        ProgressBar::hidden()
+    };
+    let mut demos = Vec::with_capacity(episodes as usize);
+    let mut successes = 0;
+    for i in 0..episodes {
+        let t = run_episode(&mut env, expert.as_mut(), seed + i)?;
+        successes += t.succeeded() as u64;
+        demos.push(t);
+        bar.inc(1);
+        bar.set_message(format!("success {:.3}", successes as f64 / (i + 1) as f64));
+    }
+    bar.finish();
+    Ok(demos)
 }
 
 /// Runs one episode and returns a snapshot after reset and after every step.

@@ -2,7 +2,6 @@
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use mamic_core::evaluate::evaluate;
 use mamic_core::run::{self, RunDir, RunEvent};
 use mamic_core::trainer::Trainer;
 use mamic_core::{Algo, TrainConfig};
@@ -20,8 +19,9 @@ pub struct TrainArgs {
     scene: Option<String>,
     /// her (DDPG + HER), ddpg (plain DDPG, no relabelling), micro-g or micro-sg (the
     /// micro curriculum: goals from a GAN, relabelled with HER and generated or desired
-    /// goals), or alpha-mix (its GAN-free control); the curriculum's settings are the
-    /// config's [curriculum] section.
+    /// goals), alpha-mix (its GAN-free control), or mamic (sub-goals from
+    /// demonstrations learnt in stages, with micro-g inside each; the config's [stages]
+    /// section); the curriculum's settings are the config's [curriculum] section.
     #[arg(long)]
     algo: Option<String>,
     #[arg(long)]
@@ -54,7 +54,8 @@ pub struct TrainArgs {
     live: crate::live::LiveArgs,
 }
 
-fn resolve_config(args: &TrainArgs) -> Result<TrainConfig> {
+/// The config `mamic train` with these arguments trains (also `mamic sweep`'s points').
+pub(crate) fn resolve_config(args: &TrainArgs) -> Result<TrainConfig> {
     let Some(scene) = &args.scene else {
         bail!("train: name a scene (see `mamic scenes`), or give --resume DIR")
     };
@@ -87,6 +88,27 @@ fn resolve_config(args: &TrainArgs) -> Result<TrainConfig> {
     }
     config.validate("command line")?;
     Ok(config)
+}
+
+/// MaMiC without a given F (`stages.subgoal_model` empty, as in the receptor preset):
+/// F from the cache (`stages.cache_dir`), made there first from
+/// `stages.demos` scripted demonstrations (seeds 0.., F seeded 0: one F per scene and
+/// setting, shared by every seed of a comparison) if missing; the run's config.toml
+/// then names the file.
+fn prepare_subgoals(config: &mut TrainConfig) -> Result<()> {
+    if config.algo != Algo::Mamic || !config.stages.subgoal_model.is_empty() {
+        return Ok(());
+    }
+    let path = crate::extract::prepare_subgoal_model(
+        &config.scene_config(),
+        config.stages.subgoals,
+        Path::new(&config.stages.cache_dir),
+        config.stages.demos,
+        0,
+        true,
+    )?;
+    config.stages.subgoal_model = path.display().to_string();
+    Ok(())
 }
 
 fn progress_bar(epochs: usize, done: usize) -> ProgressBar {
@@ -124,10 +146,13 @@ pub fn train(args: TrainArgs) -> Result<()> {
                 trainer.progress().epochs_done,
                 trainer.config().schedule.epochs
             );
-            (trainer, RunDir::reopen(dir)?)
+            let reopened = RunDir::reopen(dir)?;
+            remove_stale_goal_pictures(dir)?;
+            (trainer, reopened)
         }
         None => {
-            let config = resolve_config(&args)?;
+            let mut config = resolve_config(&args)?;
+            prepare_subgoals(&mut config)?;
             let algo = config.algo.name();
             let out = args.out.clone().unwrap_or_else(|| {
                 PathBuf::from(format!(
@@ -169,7 +194,10 @@ pub fn train(args: TrainArgs) -> Result<()> {
     }
     let bar = progress_bar(config.schedule.epochs, trainer.progress().epochs_done);
     let mut last_success = trainer.progress().metrics.last().map(|r| r.test_success);
-    let result = run::train(&mut trainer, &dir, &mut |event| match event {
+    let run_path = dir.path.clone();
+    // Each epoch's pictures of the curriculum's goals, drawn before its checkpoint.
+    let mut pics = |trainer: &Trainer<FetchEnv>| write_goal_pictures(trainer, &run_path);
+    let result = run::train_with(&mut trainer, &dir, &mut pics, &mut |event| match event {
         RunEvent::Cycle(c) => {
             let speed = if c.seconds_in_epoch > 0.0 {
                 (c.cycle
@@ -182,8 +210,11 @@ pub fn train(args: TrainArgs) -> Result<()> {
             };
             let success = last_success.map_or("-".to_string(), |s| format!("{s:.3}"));
             let alpha = c.alpha.map_or(String::new(), |a| format!(" alpha {a:.2}"));
+            let stage = c
+                .stage
+                .map_or(String::new(), |s| format!(" stage {}", s + 1));
             bar.set_message(format!(
-                "cycle {}/{} test success {success}{alpha} {speed:.0} env steps/s",
+                "cycle {}/{} test success {success}{stage}{alpha} {speed:.0} env steps/s",
                 c.cycle, c.cycles
             ));
         }
@@ -219,6 +250,98 @@ pub fn train(args: TrainArgs) -> Result<()> {
         p.wall_seconds,
         dir.path.display()
     );
+    Ok(())
+}
+
+/// A curriculum run's pictures of its goals: `goals/epoch_0001.png`, ... (one an epoch),
+/// and their animation `goals.gif`, both in the run directory.
+pub const GOALS_DIR: &str = "goals";
+pub const GOALS_GIF: &str = "goals.gif";
+/// Two views of about 460 x 420 pixels side by side, captions at twice the font size.
+const GOALS_PICTURE_SIZE: (u32, u32) = (960, 480);
+const GOALS_FRAME_MS: u16 = 400;
+
+fn goals_picture_name(epoch: usize) -> String {
+    format!("epoch_{epoch:04}.png")
+}
+
+/// The epoch's picture of the curriculum's goals (`Curriculum::goals_to_draw`: nothing
+/// for HER), and the animation of every epoch's picture so far, rewritten each epoch so
+/// that a run stopped at any point has one up to its last epoch. Called before the
+/// epoch's checkpoint (`run::train_with`); it only reads the trainer.
+fn write_goal_pictures(trainer: &Trainer<FetchEnv>, run_dir: &Path) -> mamic_core::Result<()> {
+    use mamic_io::goal_plot::{draw_goals, read_png_image, GoalSets, PlotArea};
+    use mamic_io::render::{write_gif_images, write_png_image};
+    let Some(goals) = trainer.curriculum().goals_to_draw() else {
+        return Ok(());
+    };
+    let io_error = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| mamic_core::CoreError::Io { path, source }
+    };
+    let render_error =
+        |e: mamic_io::render::RenderError| mamic_core::CoreError::Invalid(e.to_string());
+    let dir = run_dir.join(GOALS_DIR);
+    std::fs::create_dir_all(&dir).map_err(io_error(&dir))?;
+    let config = trainer.config();
+    let epoch = trainer.progress().epochs_done;
+    let (lo, hi) = (goals.region.lo, goals.region.hi);
+    // 10 cm around the region, and 30 cm above its floor: room for goals in the air.
+    let area = PlotArea::around(lo, hi, 0.1, 0.3);
+    let sets = GoalSets {
+        desired: &goals.desired,
+        achieved: &goals.achieved,
+        generated: &goals.generated,
+        region: Some((lo, hi)),
+        table_top: None,
+    };
+    let caption = format!(
+        "{} {}  EPOCH {epoch}  ALPHA {:.2}",
+        config.scene.name,
+        config.algo.name(),
+        goals.alpha
+    );
+    let (width, height) = GOALS_PICTURE_SIZE;
+    let picture = draw_goals(&area, &sets, &caption, width, height);
+    write_png_image(&dir.join(goals_picture_name(epoch)), &picture).map_err(render_error)?;
+    // The earlier epochs from their files: a resumed run's process never drew them.
+    let mut frames = Vec::with_capacity(epoch);
+    for earlier in 1..epoch {
+        let path = dir.join(goals_picture_name(earlier));
+        if !path.exists() {
+            continue; // an epoch of a run made before there were pictures
+        }
+        let frame = read_png_image(&path).map_err(io_error(&path))?;
+        if (frame.width, frame.height) == (width, height) {
+            frames.push(frame);
+        }
+    }
+    frames.push(picture);
+    write_gif_images(&run_dir.join(GOALS_GIF), &frames, GOALS_FRAME_MS).map_err(render_error)
+}
+
+/// Removes the temporary files of pictures that a killed run left (as `RunDir::reopen`
+/// does for the run's own files).
+fn remove_stale_goal_pictures(run_dir: &Path) -> Result<()> {
+    use mamic_util::atomic::remove_stale_temp_files;
+    remove_stale_temp_files(run_dir, &[GOALS_GIF])
+        .with_context(|| format!("cleaning {}", run_dir.display()))?;
+    let dir = run_dir.join(GOALS_DIR);
+    let Ok(entries) = std::fs::read_dir(&dir) else {
+        return Ok(()); // no pictures (yet)
+    };
+    // The pictures' names from the temporary files' own (`.<name>.<pid>.<n>.tmp`): the
+    // picture being written when the run was killed may have no file yet.
+    let names: Vec<String> = entries
+        .filter_map(|e| e.ok())
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let (stem, _) = name.strip_prefix('.')?.split_once(".png.")?;
+            Some(format!("{stem}.png"))
+        })
+        .collect();
+    let names: Vec<&str> = names.iter().map(String::as_str).collect();
+    remove_stale_temp_files(&dir, &names).with_context(|| format!("cleaning {}", dir.display()))?;
     Ok(())
 }
 
@@ -276,10 +399,7 @@ pub fn eval(args: EvalArgs) -> Result<()> {
         }
     };
     let epochs_done = trainer.progress().epochs_done;
-    let (agent, workers) = trainer.agent_and_workers_mut();
-    let result = evaluate(
-        agent,
-        workers,
+    let result = trainer.evaluate(
         &seeds,
         false,
         &mut Rng::new(args.seed),
@@ -298,8 +418,10 @@ pub fn eval(args: EvalArgs) -> Result<()> {
         println!("wrote {}", out.display());
     }
     // The summary last: with --json it is the last line of the output.
+    // A staged policy (MaMiC): how many episodes reached each sub-goal on the way.
+    let reached = &result.subgoals_reached;
     if args.json {
-        let summary = serde_json::json!({
+        let mut summary = serde_json::json!({
             "checkpoint": path.display().to_string(),
             "scene": config.scene.name,
             "label": config.scene_config().label(),
@@ -309,10 +431,18 @@ pub fn eval(args: EvalArgs) -> Result<()> {
             "success_rate": result.success_rate(),
             "seed": args.seed,
         });
+        if !reached.is_empty() {
+            summary["subgoals_reached"] = serde_json::json!(reached);
+        }
         println!("{summary}");
     } else {
+        let stages: String = reached
+            .iter()
+            .enumerate()
+            .map(|(i, r)| format!(", sub-goal {} reached in {r}", i + 1))
+            .collect();
         println!(
-            "{} ({}), epoch {epochs_done}: success rate {:.3} over {} deterministic episodes (seed {})",
+            "{} ({}), epoch {epochs_done}: success rate {:.3} over {} deterministic episodes (seed {}){stages}",
             path.display(),
             config.scene_config().label(),
             result.success_rate(),

@@ -5,21 +5,10 @@ use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::mamic;
+use common::*;
 
 fn scratch(name: &str) -> PathBuf {
     common::scratch("mamic-careless", name)
-}
-
-/// The error text of a command that must fail cleanly (exit 1, no panic, no abort).
-fn refused(out: &Output) -> String {
-    let err = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert_eq!(out.status.code(), Some(1), "{err}");
-    assert!(
-        !err.contains("panicked") && !err.contains("RUST_BACKTRACE"),
-        "{err}"
-    );
-    err
 }
 
 fn train_reach_with(dir: &std::path::Path, sets: &[&str]) -> Output {
@@ -203,14 +192,10 @@ fn tiny_reach(out: &std::path::Path) -> Vec<String> {
 }
 
 fn run_ok(args: &[String]) -> String {
-    let out = Command::new(env!("CARGO_BIN_EXE_mamic"))
+    ok(&Command::new(env!("CARGO_BIN_EXE_mamic"))
         .args(args)
         .output()
-        .unwrap();
-    let text =
-        String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{text}");
-    text
+        .unwrap())
 }
 
 #[test]

@@ -1,11 +1,11 @@
 //! `mamic train` / `mamic eval` through the real binary: the run directory, kill -9 and
 //! resume, and bad input.
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 mod common;
-use common::mamic;
+use common::*;
 
 fn scratch(name: &str) -> PathBuf {
     common::scratch("mamic-train", name)
@@ -35,16 +35,6 @@ fn tiny_reach(out: &Path, epochs: &str) -> Vec<String> {
     .collect()
 }
 
-fn ok(out: &Output) -> String {
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(out.status.success(), "{text}");
-    text
-}
-
 /// A tiny micro curriculum on push_hard: like `tiny_reach`, with a GAN that trains 10
 /// iterations after every 30 updates (4 times an epoch) and an alpha that rises after
 /// every epoch with generated goals, so that a resume must restore all of it.
@@ -68,29 +58,6 @@ fn tiny_micro(algo: &str, out: &Path, epochs: &str) -> Vec<String> {
     args
 }
 
-/// The metrics without the wall-clock columns (epoch_seconds, wall_seconds: the 9th and
-/// 10th; a curriculum's columns follow them).
-fn metrics_without_wall_clock(dir: &Path) -> Vec<String> {
-    let text = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
-    text.lines()
-        .map(|l| {
-            l.split(',')
-                .enumerate()
-                .filter(|(i, _)| *i != 8 && *i != 9)
-                .map(|(_, v)| v)
-                .collect::<Vec<_>>()
-                .join(",")
-        })
-        .collect()
-}
-
-fn failure(out: &Output) -> String {
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr).to_string();
-    assert!(!err.contains("panicked"), "{err}");
-    err
-}
-
 #[test]
 fn train_writes_every_file_and_eval_reads_them() {
     let dir = scratch("files");
@@ -110,6 +77,10 @@ fn train_writes_every_file_and_eval_reads_them() {
     ] {
         assert!(run.join(file).is_file(), "{file} missing");
     }
+    assert!(
+        !run.join("goals").exists() && !run.join("goals.gif").exists(),
+        "HER has no curriculum goals to draw"
+    );
     let rows = metrics_without_wall_clock(&run);
     assert_eq!(rows.len(), 3, "header and two epochs: {rows:?}");
     assert!(rows[0].starts_with("epoch,env_steps,updates,test_success"));
@@ -153,7 +124,7 @@ fn train_writes_every_file_and_eval_reads_them() {
             && std::fs::metadata(&gif).unwrap().len() > 1000
     );
     // A run directory is never overwritten by a new run.
-    let err = failure(&mamic(&args.iter().map(String::as_str).collect::<Vec<_>>()));
+    let err = refused(&mamic(&args.iter().map(String::as_str).collect::<Vec<_>>()));
     assert!(
         err.contains("already holds a run") && err.contains("--resume"),
         "{err}"
@@ -224,6 +195,102 @@ fn a_micro_g_run_killed_with_sigkill_resumes_to_the_same_metrics() {
         rows,
         "resumed after {partial} epochs"
     );
+    // The pictures too: those drawn before the kill and after the resume, and the
+    // animation the resumed process assembled from both.
+    for file in [
+        "goals/epoch_0001.png",
+        "goals/epoch_0002.png",
+        "goals/epoch_0003.png",
+        "goals.gif",
+    ] {
+        assert!(
+            std::fs::read(straight.join(file)).unwrap()
+                == std::fs::read(killed.join(file)).unwrap(),
+            "{file} differs after the resume"
+        );
+    }
+    std::fs::remove_dir_all(dir).ok();
+}
+
+/// Decodes a PNG: (width, height, RGB pixels).
+fn read_png(path: &Path) -> (u32, u32, Vec<u8>) {
+    let file = std::io::BufReader::new(std::fs::File::open(path).unwrap());
+    let mut reader = png::Decoder::new(file).read_info().unwrap();
+    let mut pixels = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut pixels).unwrap();
+    assert_eq!(
+        (info.color_type, info.bit_depth),
+        (png::ColorType::Rgb, png::BitDepth::Eight)
+    );
+    pixels.truncate(info.buffer_size());
+    (info.width, info.height, pixels)
+}
+
+#[test]
+fn a_curriculum_run_draws_its_goals_each_epoch_and_animates_them() {
+    let dir = scratch("pictures");
+    let run = dir.join("run");
+    let mut args = tiny_micro("micro-g", &run, "2");
+    args.extend(["--set".into(), "schedule.cycles_per_epoch=2".into()]);
+    ok(&mamic(&args.iter().map(String::as_str).collect::<Vec<_>>()));
+    let names: Vec<String> = std::fs::read_dir(run.join("goals"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect::<std::collections::BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    assert_eq!(
+        names,
+        ["epoch_0001.png", "epoch_0002.png"],
+        "one per epoch, no temporary files"
+    );
+    let mut pictures = Vec::new();
+    for name in &names {
+        let (width, height, pixels) = read_png(&run.join("goals").join(name));
+        assert_eq!((width, height), (960, 480), "{name}");
+        // Below the caption and legend: dots of each kind, by their dominant channel
+        // (desired red, achieved blue, generated green; the panels are grey).
+        let below = &pixels[(100 * width * 3) as usize..];
+        let count = |channel: usize| {
+            below
+                .chunks_exact(3)
+                .filter(|p| (0..3).all(|c| c == channel || p[channel] as i32 > p[c] as i32 + 40))
+                .count()
+        };
+        let (red, green, blue) = (count(0), count(1), count(2));
+        assert!(
+            red > 0 && blue > 0 && green > 0,
+            "{name}: {red} red, {green} green, {blue} blue"
+        );
+        pictures.push(pixels);
+    }
+    assert!(
+        pictures[0] != pictures[1],
+        "the second epoch's picture is its own"
+    );
+    let mut options = gif::DecodeOptions::new();
+    options.set_color_output(gif::ColorOutput::RGBA);
+    let mut decoder = options
+        .read_info(std::fs::File::open(run.join("goals.gif")).unwrap())
+        .unwrap();
+    assert_eq!((decoder.width(), decoder.height()), (960, 480));
+    let mut frames = 0;
+    while decoder.read_next_frame().unwrap().is_some() {
+        frames += 1;
+    }
+    assert_eq!(frames, 2, "the animation has every epoch");
+    // What a process killed while writing a picture leaves is removed on resume, and
+    // nothing else.
+    let stale = [
+        run.join("goals/.epoch_0003.png.4242.0.tmp"),
+        run.join(".goals.gif.4242.1.tmp"),
+    ];
+    let kept = run.join("goals/notes.txt");
+    for file in stale.iter().chain([&kept]) {
+        std::fs::write(file, b"x").unwrap();
+    }
+    ok(&mamic(&["train", "--resume", run.to_str().unwrap()]));
+    assert!(stale.iter().all(|f| !f.exists()) && kept.exists());
     std::fs::remove_dir_all(dir).ok();
 }
 
@@ -250,7 +317,7 @@ fn bad_training_input_is_a_clear_error() {
     let config = dir.join("bad.toml");
     std::fs::write(&config, "[ddpg]\nbatch_sise = 128\n").unwrap();
     let out_dir = dir.join("never");
-    let err = failure(&mamic(&[
+    let err = refused(&mamic(&[
         "train",
         "reach",
         "--config",
@@ -264,7 +331,7 @@ fn bad_training_input_is_a_clear_error() {
     );
     assert!(!out_dir.exists(), "nothing is written for a bad config");
     std::fs::write(&config, "[schedule]\nepochs = \"many\"\n").unwrap();
-    let err = failure(&mamic(&[
+    let err = refused(&mamic(&[
         "train",
         "reach",
         "--config",
@@ -273,7 +340,7 @@ fn bad_training_input_is_a_clear_error() {
         out_dir.to_str().unwrap(),
     ]));
     assert!(err.contains("epochs"), "{err}");
-    let err = failure(&mamic(&[
+    let err = refused(&mamic(&[
         "train",
         "reach",
         "--set",
@@ -283,7 +350,7 @@ fn bad_training_input_is_a_clear_error() {
     ]));
     assert!(err.contains("ddpg.gamma"), "{err}");
     // An unknown algorithm or curriculum field names itself.
-    let err = failure(&mamic(&[
+    let err = refused(&mamic(&[
         "train",
         "push_hard",
         "--algo",
@@ -297,7 +364,7 @@ fn bad_training_input_is_a_clear_error() {
         "algo = \"micro-g\"\n[curriculum]\nalpha_stepp = 0.2\n",
     )
     .unwrap();
-    let err = failure(&mamic(&[
+    let err = refused(&mamic(&[
         "train",
         "push_hard",
         "--config",
@@ -309,7 +376,7 @@ fn bad_training_input_is_a_clear_error() {
         err.contains("bad.toml") && err.contains("alpha_stepp"),
         "{err}"
     );
-    let err = failure(&mamic(&[
+    let err = refused(&mamic(&[
         "train",
         "push_hard",
         "--algo",
@@ -323,7 +390,7 @@ fn bad_training_input_is_a_clear_error() {
     // A malformed device, and a well-formed one that this machine lacks (no machine has
     // a hundred GPUs).
     for (device, says) in [("gpu", "\"gpu\""), ("cuda:99", "CUDA device")] {
-        let err = failure(&mamic(&[
+        let err = refused(&mamic(&[
             "train",
             "reach",
             "--device",
@@ -338,7 +405,7 @@ fn bad_training_input_is_a_clear_error() {
         "nothing is written for a device that cannot be used"
     );
 
-    let err = failure(&mamic(&[
+    let err = refused(&mamic(&[
         "eval",
         dir.join("nothing.safetensors").to_str().unwrap(),
     ]));
@@ -346,7 +413,7 @@ fn bad_training_input_is_a_clear_error() {
         err.contains("nothing.safetensors") && err.contains("no such file"),
         "{err}"
     );
-    let err = failure(&mamic(&[
+    let err = refused(&mamic(&[
         "eval",
         dir.join("nothing.safetensors").to_str().unwrap(),
         "--record",
@@ -358,7 +425,7 @@ fn bad_training_input_is_a_clear_error() {
     );
     let corrupt = dir.join("corrupt.safetensors");
     std::fs::write(&corrupt, b"\x10\0\0\0\0\0\0\0garbage that is long enough").unwrap();
-    let err = failure(&mamic(&["eval", corrupt.to_str().unwrap()]));
+    let err = refused(&mamic(&["eval", corrupt.to_str().unwrap()]));
     assert!(
         err.contains("corrupt.safetensors") && err.contains("corrupt"),
         "{err}"
@@ -375,7 +442,7 @@ fn bad_training_input_is_a_clear_error() {
         vec!["eval", old_run.to_str().unwrap()],
         vec!["train", "--resume", old_run.to_str().unwrap()],
     ] {
-        let err = failure(&mamic(&args));
+        let err = refused(&mamic(&args));
         assert!(
             err.contains("checkpoint_latest.mamic")
                 && err.contains("MAMICKP1")
@@ -385,7 +452,7 @@ fn bad_training_input_is_a_clear_error() {
     }
     let empty = dir.join("empty-run");
     std::fs::create_dir_all(&empty).unwrap();
-    let err = failure(&mamic(&["train", "--resume", empty.to_str().unwrap()]));
+    let err = refused(&mamic(&["train", "--resume", empty.to_str().unwrap()]));
     assert!(
         err.contains("checkpoint_latest.safetensors") && err.contains("nothing to resume"),
         "{err}"

@@ -4,6 +4,7 @@
 //! `compute_reward`.
 use crate::relabel::GoalRelabeler;
 use crate::replay::{EpisodeStore, GoalSource, TransitionIndex, GOAL_SIZE};
+use crate::stages::stage_of;
 use mamic_sim::env::ACTION_SIZE;
 use mamic_util::rng::Rng;
 
@@ -33,6 +34,13 @@ pub type RewardFn<'a> = dyn Fn(&[f64], &[f64], Option<&[bool]>) -> mamic_sim::Re
 
 /// Samples `batch` transitions uniformly (episode, then t in 0..T), relabels their goals
 /// and recomputes rewards as compute_reward(achieved[t+1], goal, activated[t+1]).
+///
+/// Staged episodes (`crate::stages`): a transition belongs to the stage it was acted in
+/// (stage(t)), and is a transition of that stage's problem: its next observation
+/// carries stage(t) too (the stage may have moved on at t+1), and its reward is judged
+/// in that stage's space: the task's stage by the scene's reward as above, a sub-goal
+/// stage by the same test on the position of its space, with the activation flag held
+/// (a sub-goal needs none).
 pub fn sample_transitions(
     store: &dyn EpisodeStore,
     batch: usize,
@@ -60,17 +68,36 @@ pub fn sample_transitions(
     };
     let mut next_achieved = Vec::with_capacity(batch * GOAL_SIZE);
     let mut flags = Vec::with_capacity(batch);
+    let staged = store.is_staged();
     for (ix, (goal, source)) in out.indices.iter().zip(relabelled) {
         let (e, t) = (ix.episode, ix.t);
-        out.obs.extend(store.obs(e, t).iter().map(|&x| x as f64));
-        out.next_obs
-            .extend(store.obs(e, t + 1).iter().map(|&x| x as f64));
+        let obs = store.obs(e, t);
+        out.obs.extend(obs.iter().map(|&x| x as f64));
+        let next = store.obs(e, t + 1);
+        out.next_obs.extend(next.iter().map(|&x| x as f64));
         out.actions.extend_from_slice(store.action(e, t));
         out.goals.extend_from_slice(&goal);
         out.sources.push(source);
-        next_achieved.extend_from_slice(&store.achieved(e, t + 1));
-        if let Some(f) = store.activated(e, t + 1) {
-            flags.push(f);
+        let sub_goal_space = if staged {
+            let stage = stage_of(obs);
+            *out.next_obs.last_mut().expect("a staged observation") = stage as f64;
+            store.stage_spaces().get(stage).copied()
+        } else {
+            None
+        };
+        match sub_goal_space {
+            Some(space) => {
+                next_achieved.extend_from_slice(&space.position(next, store.achieved(e, t + 1)));
+                if store.activated(e, t + 1).is_some() {
+                    flags.push(true);
+                }
+            }
+            None => {
+                next_achieved.extend_from_slice(&store.achieved(e, t + 1));
+                if let Some(f) = store.activated(e, t + 1) {
+                    flags.push(f);
+                }
+            }
         }
     }
     let flags = (flags.len() == batch && batch > 0).then_some(flags.as_slice());

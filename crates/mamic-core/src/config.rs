@@ -18,6 +18,8 @@ pub struct TrainConfig {
     pub exploration: ExplorationConfig,
     pub schedule: ScheduleConfig,
     pub curriculum: CurriculumConfig,
+    /// The macro curriculum's stages (`mamic`; the others ignore it).
+    pub stages: StagesConfig,
     pub run: RunSection,
 }
 
@@ -45,15 +47,19 @@ pub enum Algo {
     /// The GAN-free control: behaviour goals from stored achieved goals (probability
     /// 1 - alpha) or the task's (alpha), HER relabelling.
     AlphaMix,
+    /// MaMiC: the macro curriculum (sub-goals predicted from the start state by F, learnt
+    /// in stages, `[stages]`) with the micro curriculum (micro-g) inside each stage.
+    Mamic,
 }
 
 impl Algo {
-    pub const ALL: [Algo; 5] = [
+    pub const ALL: [Algo; 6] = [
         Algo::Her,
         Algo::Ddpg,
         Algo::MicroG,
         Algo::MicroSg,
         Algo::AlphaMix,
+        Algo::Mamic,
     ];
 
     /// The name in configs and on the command line.
@@ -64,6 +70,7 @@ impl Algo {
             Algo::MicroG => "micro-g",
             Algo::MicroSg => "micro-sg",
             Algo::AlphaMix => "alpha-mix",
+            Algo::Mamic => "mamic",
         }
     }
 
@@ -174,6 +181,41 @@ pub struct ScheduleConfig {
     pub test_episodes_per_worker: usize,
 }
 
+/// The macro curriculum's settings (`--algo mamic`; `shared/reference/MAMIC_SPEC.md`,
+/// "Macro curriculum"). Training starts in stage 1 (the first sub-goal); the stage being
+/// learnt moves on when the epoch's test episodes, pursuing the task through F's
+/// sub-goals, reach its goal in at least `advance_success` of them for `advance_epochs`
+/// epochs in a row.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StagesConfig {
+    /// The sub-goal model F (the `subgoals.safetensors` of `mamic extract`). Empty: `mamic
+    /// train` prepares one (K = `subgoals`, from `demos` scripted demonstrations, cached).
+    pub subgoal_model: String,
+    /// K and the demonstrations of the F that `mamic train` prepares (the paper: 1000;
+    /// about 200 are nearly as good).
+    pub subgoals: usize,
+    pub demos: usize,
+    /// Where `mamic train` caches the demonstrations and F it prepares (relative paths
+    /// from the working directory).
+    pub cache_dir: String,
+    pub advance_success: f64,
+    pub advance_epochs: usize,
+}
+
+impl Default for StagesConfig {
+    fn default() -> Self {
+        StagesConfig {
+            subgoal_model: String::new(),
+            subgoals: 2,
+            demos: 1000,
+            cache_dir: "data/subgoals".into(),
+            advance_success: 0.8,
+            advance_epochs: 2,
+        }
+    }
+}
+
 /// The micro curriculum's settings (`micro-g`, `micro-sg`, `alpha-mix`; HER and DDPG
 /// ignore them). Defaults: the MaMiC paper's where it says (200 GAN iterations after
 /// every 100 DDPG updates, the GAN's sizes), mamic's where it is silent
@@ -201,8 +243,85 @@ pub struct CurriculumConfig {
     pub alpha_step: f64,
     pub alpha_threshold: f64,
     pub alpha_epochs: usize,
+    /// How alpha moves: `threshold` (the schedule of the four fields above) or `omega`
+    /// (OMEGA's automatic alpha from the goal pools, see [`AlphaRule`]).
+    pub alpha: AlphaRule,
+    /// `alpha = "omega"`: its beta (Pitis et al. 2020: -3); alpha = 1 / max(beta + the
+    /// mean log density ratio of desired to achieved goals, 1).
+    pub omega_beta: f64,
+    /// `alpha = "omega"`: the Gaussian kernel bandwidth on standardised goals (0.1).
+    pub omega_bandwidth: f64,
+    /// `alpha = "omega"`: the most recent goals of each pool its densities are estimated
+    /// from: the achieved goals of about the last epoch (the policy as it is, not as it
+    /// was `pool_size` episodes ago), and a cost of omega_goals^2 kernel terms an epoch.
+    pub omega_goals: usize,
     /// The goal GAN (micro-g, micro-sg).
     pub gan: mamic_goalgan::GoalGanConfig,
+}
+
+/// `curriculum.alpha`: how an alpha curriculum's alpha moves.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase", try_from = "String")]
+pub enum AlphaRule {
+    /// From `alpha_start`, up by `alpha_step` after `alpha_epochs` consecutive epochs with
+    /// success on the generated goals at least `alpha_threshold` (MaMiC's schedule).
+    #[default]
+    Threshold,
+    /// OMEGA's automatic alpha (`mamic_goalgan::omega_alpha`), recomputed at each epoch's
+    /// end from the pools' most recent `omega_goals` goals; `alpha_start` until the first.
+    Omega,
+}
+
+impl AlphaRule {
+    pub const ALL: [AlphaRule; 2] = [AlphaRule::Threshold, AlphaRule::Omega];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            AlphaRule::Threshold => "threshold",
+            AlphaRule::Omega => "omega",
+        }
+    }
+}
+
+/// Parsing through a string (not serde's variant names) so that an unknown value names
+/// its field and the valid values, wherever the config comes from.
+impl TryFrom<String> for AlphaRule {
+    type Error = String;
+    fn try_from(name: String) -> std::result::Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|r| r.name() == name)
+            .ok_or_else(|| {
+                let valid: Vec<&str> = Self::ALL.iter().map(|r| r.name()).collect();
+                format!(
+                    "unknown alpha schedule {name:?} (curriculum.alpha); valid: {}",
+                    valid.join(", ")
+                )
+            })
+    }
+}
+
+impl CurriculumConfig {
+    /// The range checks of the OMEGA fields (the others are in the tables of
+    /// `TrainConfig::validate`).
+    fn omega_problem(&self) -> Option<(&'static str, String)> {
+        if !(self.omega_beta.is_finite() && self.omega_beta.abs() <= 1e3) {
+            let why = format!("{} is not a number in [-1000, 1000]", self.omega_beta);
+            return Some(("curriculum.omega_beta", why));
+        }
+        if !(self.omega_bandwidth.is_finite()
+            && self.omega_bandwidth > 0.0
+            && self.omega_bandwidth <= 1e3)
+        {
+            let why = format!("{} is not a number in (0, 1000]", self.omega_bandwidth);
+            return Some(("curriculum.omega_bandwidth", why));
+        }
+        if !(1..=1 << 16).contains(&self.omega_goals) {
+            let why = format!("{} is not in 1..=65536", self.omega_goals);
+            return Some(("curriculum.omega_goals", why));
+        }
+        None
+    }
 }
 
 impl Default for CurriculumConfig {
@@ -217,6 +336,10 @@ impl Default for CurriculumConfig {
             alpha_step: 0.1,
             alpha_threshold: 0.8,
             alpha_epochs: 3,
+            alpha: AlphaRule::Threshold,
+            omega_beta: -3.0,
+            omega_bandwidth: 0.1,
+            omega_goals: 1000,
             gan: mamic_goalgan::GoalGanConfig::default(),
         }
     }
@@ -246,6 +369,7 @@ impl Default for TrainConfig {
             exploration: ExplorationConfig::default(),
             schedule: ScheduleConfig::default(),
             curriculum: CurriculumConfig::default(),
+            stages: StagesConfig::default(),
             run: RunSection::default(),
         }
     }
@@ -451,6 +575,7 @@ impl TrainConfig {
     /// The first field out of its range, and why; every numeric field has one.
     fn first_problem(&self) -> Option<(String, String)> {
         self.first_problem_of_sections()
+            .or_else(|| self.curriculum.omega_problem())
             .map(|(field, why)| (field.to_string(), why))
             .or_else(|| {
                 // The GAN's own checks, its fields named by their place in the tree.
@@ -489,7 +614,7 @@ impl TrainConfig {
             &self.run,
         );
         let c = &self.curriculum;
-        let counts: [(&'static str, usize, usize, usize); 16] = [
+        let counts: [(&'static str, usize, usize, usize); 19] = [
             ("ddpg.hidden_layers", d.hidden_layers, 1, 64),
             ("ddpg.hidden_units", d.hidden_units, 1, 1 << 16),
             ("ddpg.batch_size", d.batch_size, 1, 1 << 24),
@@ -528,6 +653,9 @@ impl TrainConfig {
             ),
             ("curriculum.gan_iterations", c.gan_iterations, 1, 1 << 20),
             ("curriculum.alpha_epochs", c.alpha_epochs, 1, 1 << 20),
+            ("stages.advance_epochs", self.stages.advance_epochs, 1, 1 << 20),
+            ("stages.subgoals", self.stages.subgoals, 1, 16),
+            ("stages.demos", self.stages.demos, 2, 1 << 20),
             ("run.workers", run.workers, 1, 1 << 16),
             ("run.torch_threads", run.torch_threads, 1, 1024),
             // TOML integers are signed 64-bit: config.toml must be able to hold the seed.
@@ -551,7 +679,7 @@ impl TrainConfig {
             }
         }
         // (field, value, lowest, highest, lowest allowed itself?)
-        let reals: [(&'static str, f64, f64, f64, bool); 16] = [
+        let reals: [(&'static str, f64, f64, f64, bool); 17] = [
             ("ddpg.actor_lr", d.actor_lr, 0.0, 1.0, false),
             ("ddpg.critic_lr", d.critic_lr, 0.0, 1.0, false),
             ("ddpg.gamma", d.gamma, 0.0, 1.0 - f64::EPSILON, true),
@@ -570,6 +698,13 @@ impl TrainConfig {
             (
                 "curriculum.alpha_threshold",
                 c.alpha_threshold,
+                0.0,
+                1.0,
+                true,
+            ),
+            (
+                "stages.advance_success",
+                self.stages.advance_success,
                 0.0,
                 1.0,
                 true,

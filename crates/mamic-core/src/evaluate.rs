@@ -4,19 +4,22 @@
 //! eval --json`) all run this one function, so their figures mean the same thing.
 use crate::ddpg::Ddpg;
 use crate::error::Result;
-use crate::goals::TaskGoals;
+use crate::goals::BehaviourGoals;
 use crate::rollout::RolloutWorkers;
 use mamic_sim::vec_env::VecEnv;
 use mamic_sim::GoalEnv;
 use mamic_util::rng::Rng;
 
 /// What an evaluation measured.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Evaluation {
     pub episodes: usize,
     pub successes: usize,
     /// Mean Q(o, g, u) of the actions taken (NaN unless asked for).
     pub mean_q: f64,
+    /// Staged episodes (MaMiC): per sub-goal stage s, the episodes that reached its goal
+    /// (ended in a later stage); empty otherwise.
+    pub subgoals_reached: Vec<usize>,
 }
 
 impl Evaluation {
@@ -30,7 +33,9 @@ impl Evaluation {
     }
 }
 
-/// Runs one deterministic episode per seed, `workers.len()` at a time (episode i on env
+/// Runs one deterministic episode per seed, its goals chosen by `goals` (the task's own,
+/// `goals::TaskGoals`, or the stages of a staged policy, which pursue the task's goal
+/// through sub-goals predicted from the start state alone), `workers.len()` at a time (episode i on env
 /// i % workers.len(), reset with `seeds[i]`); the seed count must be a multiple of the
 /// worker count. With `with_q` the critic is evaluated on every action (the mean over
 /// rounds is reported). `observe` sees the environments after each reset and each step
@@ -40,6 +45,7 @@ pub fn evaluate<E: GoalEnv>(
     agent: &Ddpg,
     workers: &mut RolloutWorkers<E>,
     seeds: &[u64],
+    goals: &mut dyn BehaviourGoals,
     with_q: bool,
     rng: &mut Rng,
     mut observe: Option<&mut dyn FnMut(&VecEnv<E>)>,
@@ -51,6 +57,7 @@ pub fn evaluate<E: GoalEnv>(
         seeds.len()
     );
     let (mut successes, mut q_sum) = (0usize, 0.0);
+    let mut subgoals_reached: Vec<usize> = Vec::new();
     let rounds = seeds.len() / n;
     for round in seeds.chunks_exact(n) {
         // A reborrow for this round (`as_deref_mut` would tie it to the whole loop).
@@ -61,13 +68,19 @@ pub fn evaluate<E: GoalEnv>(
         let result = workers.run(
             agent,
             round,
-            &mut TaskGoals,
+            goals,
             None,
             with_q,
             rng,
             observe_round,
         )?;
         successes += result.episodes.iter().filter(|e| e.success).count();
+        for stages in result.episodes.iter().filter_map(|e| e.stages.as_ref()) {
+            subgoals_reached.resize(stages.spaces.len(), 0);
+            for reached in &mut subgoals_reached[..stages.reached] {
+                *reached += 1;
+            }
+        }
         q_sum += result.mean_q;
     }
     Ok(Evaluation {
@@ -78,5 +91,6 @@ pub fn evaluate<E: GoalEnv>(
         } else {
             q_sum / rounds as f64
         },
+        subgoals_reached,
     })
 }

@@ -2,6 +2,7 @@
 //! (`crate::curriculum`; the other half is `relabel::GoalRelabeler`). The default is the
 //! task's own desired goal.
 use crate::replay::GOAL_SIZE;
+use crate::stages::StagePlan;
 use mamic_sim::GoalObs;
 use mamic_util::rng::Rng;
 
@@ -9,6 +10,13 @@ pub trait BehaviourGoals: Send {
     /// The goals a round of new training episodes pursue, one per first observation, in
     /// order.
     fn choose(&mut self, starts: &[GoalObs], rng: &mut Rng) -> Vec<[f64; GOAL_SIZE]>;
+
+    /// The stages of a round of episodes (`crate::stages`), for a curriculum whose
+    /// episodes run in stages (MaMiC); None (the default) for one goal per episode, then
+    /// `choose` gives it.
+    fn plan(&mut self, _starts: &[GoalObs], _rng: &mut Rng) -> Option<StagePlan> {
+        None
+    }
 }
 
 /// HER's behaviour: pursue the task's desired goal.

@@ -23,6 +23,7 @@ pub mod relabel;
 pub mod replay;
 pub mod rollout;
 pub mod run;
+pub mod stages;
 pub mod trainer;
 
 pub use config::{Algo, TrainConfig};

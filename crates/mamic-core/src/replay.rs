@@ -6,6 +6,7 @@
 //! after the last step), T actions, its behaviour goal (the goal it pursued) and the
 //! task's desired goal (they differ under a curriculum), and, for scenes whose reward
 //! needs it (receptor), T+1 activation flags (flag t+1 is the one after step t).
+use crate::stages::{stage_of, EpisodeStages, GoalSpace};
 use mamic_nn::checkpoint::{Array, Checkpoint};
 use mamic_sim::env::ACTION_SIZE;
 use mamic_util::rng::Rng;
@@ -26,8 +27,11 @@ pub struct Episode {
     pub actions: Vec<f32>,
     pub activated: Option<Vec<bool>>,
     /// Success at the last step, against the behaviour goal (for the task's goal this is
-    /// `is_success`).
+    /// `is_success`; in a staged episode, against the goal of the stage it ended in).
     pub success: bool,
+    /// The stages of a staged episode (`crate::stages`, MaMiC); its observations then
+    /// carry the stage index as their last value. None otherwise.
+    pub stages: Option<EpisodeStages>,
 }
 
 /// Read access to stored episodes, shared by the buffer and a batch of fresh episodes.
@@ -46,6 +50,24 @@ pub trait EpisodeStore {
     fn action(&self, e: usize, t: usize) -> &[f32];
     /// The activation flag after step t-1 (t in 0..=T), where the scene has one.
     fn activated(&self, e: usize, t: usize) -> Option<bool>;
+
+    /// The sub-goal stages' goal spaces of staged episodes (`crate::stages`); empty
+    /// where episodes are not staged.
+    fn stage_spaces(&self) -> &[GoalSpace] {
+        &[]
+    }
+    /// The goal episode e pursued in stage s (staged episodes only).
+    fn stage_goal(&self, _e: usize, _s: usize) -> [f64; GOAL_SIZE] {
+        unreachable!("stage goals are asked of staged episodes only")
+    }
+    /// Whether the episodes are staged.
+    fn is_staged(&self) -> bool {
+        !self.stage_spaces().is_empty()
+    }
+    /// The stage of state t of episode e (staged episodes: their observation's last value).
+    fn stage(&self, e: usize, t: usize) -> usize {
+        stage_of(self.obs(e, t))
+    }
 }
 
 /// Which stored transition a batch row came from, and where its goal came from.
@@ -116,6 +138,15 @@ impl EpisodeStore for EpisodeSlice<'_> {
     fn activated(&self, e: usize, t: usize) -> Option<bool> {
         self.episodes[e].activated.as_ref().map(|f| f[t])
     }
+    fn stage_spaces(&self) -> &[GoalSpace] {
+        self.episodes[0]
+            .stages
+            .as_ref()
+            .map_or(&[], |s| &s.spaces[..])
+    }
+    fn stage_goal(&self, e: usize, s: usize) -> [f64; GOAL_SIZE] {
+        self.episodes[e].stages.as_ref().expect("a staged episode").goals[s]
+    }
 }
 
 /// The buffer's sizes and counters (its arrays travel separately, in binary).
@@ -128,6 +159,9 @@ pub struct BufferMeta {
     len: usize,
     /// Episodes ever stored (including replaced ones).
     stored_total: u64,
+    /// Stage goals per episode (K + 1) where episodes are staged; 0 otherwise.
+    #[serde(default)]
+    stages: usize,
 }
 
 /// The replay buffer: fixed-size arrays of episodes; sequential until full, then random
@@ -141,6 +175,10 @@ pub struct ReplayBuffer {
     desired: Vec<f64>,
     actions: Vec<f32>,
     flags: Vec<bool>,
+    /// Staged episodes: their stage goals [episodes, K + 1, 3], and the sub-goal
+    /// stages' spaces (from the run's config, not stored per episode).
+    stage_goals: Vec<f64>,
+    stage_spaces: Vec<GoalSpace>,
 }
 
 impl ReplayBuffer {
@@ -155,6 +193,7 @@ impl ReplayBuffer {
                 has_flags: false,
                 len: 0,
                 stored_total: 0,
+                stages: 0,
             },
             obs: Vec::new(),
             achieved: Vec::new(),
@@ -162,7 +201,17 @@ impl ReplayBuffer {
             desired: Vec::new(),
             actions: Vec::new(),
             flags: Vec::new(),
+            stage_goals: Vec::new(),
+            stage_spaces: Vec::new(),
         }
+    }
+
+    /// The same empty buffer for staged episodes whose sub-goal stages are in `spaces`
+    /// (K of them; each episode keeps K + 1 stage goals).
+    pub fn staged(mut self, spaces: Vec<GoalSpace>) -> Self {
+        self.meta.stages = spaces.len() + 1;
+        self.stage_spaces = spaces;
+        self
     }
 
     pub fn capacity_episodes(&self) -> usize {
@@ -202,6 +251,11 @@ impl ReplayBuffer {
                 self.meta.has_flags,
                 "activation flags present in some episodes only"
             );
+            assert_eq!(
+                ep.stages.as_ref().map_or(0, |s| s.goals.len()),
+                self.meta.stages,
+                "stage goals differ from the buffer's stages"
+            );
             let slot = if self.meta.len < self.meta.capacity {
                 self.meta.len += 1;
                 self.push_slot();
@@ -226,6 +280,8 @@ impl ReplayBuffer {
         if self.meta.has_flags {
             self.flags.resize(self.flags.len() + h + 1, false);
         }
+        self.stage_goals
+            .resize(self.stage_goals.len() + self.meta.stages * GOAL_SIZE, 0.0);
     }
 
     fn write_slot(&mut self, slot: usize, ep: &Episode) {
@@ -239,6 +295,11 @@ impl ReplayBuffer {
             .copy_from_slice(&ep.actions);
         if let Some(f) = &ep.activated {
             self.flags[slot * (h + 1)..(slot + 1) * (h + 1)].copy_from_slice(f);
+        }
+        if let Some(stages) = &ep.stages {
+            let row = self.meta.stages * GOAL_SIZE;
+            let goals: Vec<f64> = stages.goals.iter().flatten().copied().collect();
+            self.stage_goals[slot * row..(slot + 1) * row].copy_from_slice(&goals);
         }
     }
 }
@@ -278,6 +339,13 @@ impl ReplayBuffer {
             &[flag_rows, h + 1],
             Array::Bool(self.flags.clone()),
         );
+        if self.meta.stages > 0 {
+            checkpoint.put(
+                &name("stage_goals"),
+                &[n, self.meta.stages, GOAL_SIZE],
+                Array::F64(self.stage_goals.clone()),
+            );
+        }
         checkpoint.put_meta(
             prefix,
             serde_json::to_value(self.meta).expect("buffer metadata serialises"),
@@ -326,6 +394,12 @@ impl ReplayBuffer {
                 meta.capacity, want.capacity
             )));
         }
+        if meta.stages != want.stages {
+            return Err(bad(format!(
+                "episodes of {} stage goals; the config's curriculum gives {}",
+                meta.stages, want.stages
+            )));
+        }
         if meta.len > meta.capacity || (meta.len as u64) > meta.stored_total {
             return Err(bad(format!(
                 "{} episodes held, {} ever stored, room for {}",
@@ -357,6 +431,13 @@ impl ReplayBuffer {
             }
             checkpoint.check_shape(path, &name(part), &shape, &needs)?;
         }
+        let stage_goals = if meta.stages > 0 {
+            let shape = [n, meta.stages, GOAL_SIZE];
+            checkpoint.check_shape(path, &name("stage_goals"), &shape, &needs)?;
+            checkpoint.f64(path, &name("stage_goals"))?.to_vec()
+        } else {
+            Vec::new()
+        };
         let goals = checkpoint.f64(path, &name("goals"))?.to_vec();
         let desired = if old_without_desired {
             goals.clone()
@@ -371,6 +452,8 @@ impl ReplayBuffer {
             desired,
             actions: checkpoint.f32(path, &name("actions"))?.to_vec(),
             flags: checkpoint.bools(path, &name("flags"))?.to_vec(),
+            stage_goals,
+            stage_spaces: fresh.stage_spaces.clone(),
         })
     }
 }
@@ -415,5 +498,12 @@ impl EpisodeStore for ReplayBuffer {
         self.meta
             .has_flags
             .then(|| self.flags[e * (self.meta.horizon + 1) + t])
+    }
+    fn stage_spaces(&self) -> &[GoalSpace] {
+        &self.stage_spaces
+    }
+    fn stage_goal(&self, e: usize, s: usize) -> [f64; GOAL_SIZE] {
+        let i = (e * self.meta.stages + s) * GOAL_SIZE;
+        [self.stage_goals[i], self.stage_goals[i + 1], self.stage_goals[i + 2]]
     }
 }

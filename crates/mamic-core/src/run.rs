@@ -6,7 +6,9 @@
 //! - `checkpoint_latest.safetensors`: the whole training state after the last epoch
 //!   (resume);
 //! - `checkpoint_best.safetensors`: the policy with the best test success so far
-//!   (evaluation).
+//!   (evaluation);
+//! - a curriculum run's pictures of its goals, `goals/epoch_NNNN.png` and `goals.gif`,
+//!   drawn by the CLI (mamic-core draws nothing) through [`train_with`].
 //!
 //! Every file is written atomically, so a run killed at any moment (kill -9 included)
 //! leaves the files of its last finished epoch, and `resume` continues from them.
@@ -111,6 +113,21 @@ pub fn train<E: GoalEnv>(
     dir: &RunDir,
     on_event: &mut dyn FnMut(RunEvent),
 ) -> Result<()> {
+    train_with(trainer, dir, &mut |_| Ok(()), on_event)
+}
+
+/// [`train`], with `write_epoch` called after each epoch has trained and before any
+/// file of it is written, to write a front end's own files of the epoch (the CLI's
+/// pictures of the curriculum's goals). Before the latest checkpoint, so that every
+/// epoch the checkpoint holds has its files, and a run killed in between redoes the
+/// epoch and writes them again, the same. An error from it stops the run, as a failed
+/// write of the run's own files does.
+pub fn train_with<E: GoalEnv>(
+    trainer: &mut Trainer<E>,
+    dir: &RunDir,
+    write_epoch: &mut dyn FnMut(&Trainer<E>) -> Result<()>,
+    on_event: &mut dyn FnMut(RunEvent),
+) -> Result<()> {
     let title = format!(
         "{} on {} (seed {})",
         trainer.algo_name(),
@@ -121,6 +138,7 @@ pub fn train<E: GoalEnv>(
     dir.write_metrics(&trainer.progress().metrics, &title)?;
     while !trainer.is_finished() {
         let row = trainer.train_epoch(&mut |report| on_event(RunEvent::Cycle(report)))?;
+        write_epoch(trainer)?;
         // The best-so-far first, so that the latest checkpoint records it: a run killed
         // right after a new best resumes knowing it (tests/resume_keeps_the_best.rs).
         // Then the best checkpoint, then the latest: killed between the two, the run

@@ -17,7 +17,8 @@ use crate::curriculum::{self, Curriculum};
 use crate::ddpg::{Ddpg, UpdateStats};
 use crate::error::{CoreError, Result};
 use crate::evaluate::evaluate;
-use crate::goals::BehaviourGoals;
+use crate::curriculum::mamic::Subgoals;
+use crate::goals::{BehaviourGoals, TaskGoals};
 use crate::metrics::MetricsRow;
 use crate::relabel::GoalRelabeler;
 use crate::replay::{EpisodeSlice, ReplayBuffer};
@@ -60,6 +61,8 @@ pub struct CycleReport {
     pub seconds_in_epoch: f64,
     /// The curriculum's alpha, where it has one.
     pub alpha: Option<f64>,
+    /// The stage being learnt (0-based), where the curriculum has stages (MaMiC).
+    pub stage: Option<usize>,
 }
 
 pub struct Trainer<E: GoalEnv> {
@@ -93,6 +96,8 @@ const TRAINER_PART: &str = "trainer";
 const AGENT_PART: &str = "agent";
 const REPLAY_PART: &str = "replay";
 const CURRICULUM_PART: &str = "curriculum";
+/// MaMiC's sub-goal model F, in both checkpoint kinds.
+const SUBGOALS_PART: &str = "subgoals";
 
 /// Which checkpoint: `Latest` carries the whole training state, `Best` only the policy.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -134,12 +139,36 @@ pub fn torch_device(name: &str) -> Result<tch::Device> {
 }
 
 impl<E: GoalEnv> Trainer<E> {
-    /// A fresh run on the given environments (one per rollout worker).
+    /// A fresh run on the given environments (one per rollout worker). MaMiC reads its
+    /// sub-goal model from `stages.subgoal_model`.
     pub fn new(config: TrainConfig, envs: VecEnv<E>) -> Result<Self> {
         config.validate("config")?;
         let device = torch_device(&config.run.device)?;
-        let workers = RolloutWorkers::new(envs);
-        let obs_size = workers.observation_size();
+        let subgoals = if config.algo == Algo::Mamic {
+            let path = &config.stages.subgoal_model;
+            if path.is_empty() {
+                return Err(CoreError::Config {
+                    origin: "stages.subgoal_model".into(),
+                    message: "--algo mamic needs the sub-goal model F: the file `mamic extract` \
+                              writes (`mamic train` prepares one when the field is empty)"
+                        .into(),
+                });
+            }
+            let observation_size = envs.observation_size();
+            Some(Subgoals::load(Path::new(path), observation_size, device)?)
+        } else {
+            None
+        };
+        Self::build(config, envs, subgoals)
+    }
+
+    /// A run on the given environments with MaMiC's sub-goal model already read.
+    fn build(config: TrainConfig, envs: VecEnv<E>, subgoals: Option<Subgoals>) -> Result<Self> {
+        config.validate("config")?;
+        let device = torch_device(&config.run.device)?;
+        let mut workers = RolloutWorkers::new(envs);
+        workers.set_staged(subgoals.is_some());
+        let obs_size = workers.policy_observation_size();
         let mut net_rng = Rng::new(derive_seed(config.run.seed, STREAM_NETWORKS));
         let mut agent = Ddpg::new(
             &config.ddpg,
@@ -149,7 +178,6 @@ impl<E: GoalEnv> Trainer<E> {
             device,
         );
         agent.use_threads(config.run.torch_threads);
-        let buffer = ReplayBuffer::new(config.replay.buffer_size, workers.horizon(), obs_size);
         let curriculum = curriculum::for_config(
             &config,
             curriculum::Setting {
@@ -157,8 +185,13 @@ impl<E: GoalEnv> Trainer<E> {
                 gan_seed: derive_seed(config.run.seed, STREAM_CURRICULUM),
                 device,
                 gemm_crate: agent.uses_gemm_crate(),
+                subgoals,
             },
         )?;
+        let mut buffer = ReplayBuffer::new(config.replay.buffer_size, workers.horizon(), obs_size);
+        if let Some(spaces) = curriculum.stage_spaces() {
+            buffer = buffer.staged(spaces);
+        }
         Ok(Trainer {
             rng: Rng::new(derive_seed(config.run.seed, STREAM_LEARNER)),
             config,
@@ -195,6 +228,10 @@ impl<E: GoalEnv> Trainer<E> {
     }
     pub fn buffer(&self) -> &ReplayBuffer {
         &self.buffer
+    }
+    /// The run's curriculum, to read (its goals for pictures: `goals_to_draw`).
+    pub fn curriculum(&self) -> &dyn Curriculum {
+        self.curriculum.as_ref()
     }
     pub fn workers_mut(&mut self) -> &mut RolloutWorkers<E> {
         &mut self.workers
@@ -293,16 +330,30 @@ impl<E: GoalEnv> Trainer<E> {
                 )
             })
             .collect();
-        let result = evaluate(
-            &self.agent,
-            &mut self.workers,
-            &seeds,
-            true,
-            &mut self.rng,
-            None,
-        )?;
+        let mut rng = std::mem::replace(&mut self.rng, Rng::new(0));
+        let result = self.evaluate(&seeds, true, &mut rng, None);
+        self.rng = rng;
+        let result = result?;
         self.progress.test_episodes += result.episodes as u64;
+        self.curriculum.observe_test(&result);
         Ok((result.success_rate(), result.mean_q))
+    }
+
+    /// Deterministic episodes of the policy towards the task's goals (`evaluate::evaluate`),
+    /// through the curriculum's test goals where it has them (a staged policy's stages).
+    pub fn evaluate(
+        &mut self,
+        seeds: &[u64],
+        with_q: bool,
+        rng: &mut Rng,
+        observe: Option<&mut dyn FnMut(&VecEnv<E>)>,
+    ) -> Result<crate::evaluate::Evaluation> {
+        let mut task = TaskGoals;
+        let goals: &mut dyn BehaviourGoals = match self.curriculum.test_goals() {
+            Some(goals) => goals,
+            None => &mut task,
+        };
+        evaluate(&self.agent, &mut self.workers, seeds, goals, with_q, rng, observe)
     }
 
     /// Trains one epoch and returns its metrics row. `on_cycle` is called after each cycle.
@@ -330,6 +381,7 @@ impl<E: GoalEnv> Trainer<E> {
                 env_steps: self.progress.env_steps,
                 seconds_in_epoch: started.elapsed().as_secs_f64(),
                 alpha: self.curriculum.alpha(),
+                stage: self.curriculum.stage(),
             });
         }
         let (test_success, mean_q) = self.test()?;
@@ -382,6 +434,9 @@ impl<E: GoalEnv> Trainer<E> {
         let mut ck = Checkpoint::new();
         let latest = kind == CheckpointKind::Latest;
         self.agent.save_into(&mut ck, AGENT_PART, latest);
+        if let Some(subgoals) = self.curriculum.subgoals() {
+            subgoals.save_into(&mut ck, SUBGOALS_PART);
+        }
         if latest {
             self.buffer.save_into(&mut ck, REPLAY_PART);
             self.curriculum.save_into(&mut ck, CURRICULUM_PART);
@@ -440,7 +495,16 @@ impl<E: GoalEnv> Trainer<E> {
                 })
             }
         };
-        let mut trainer = Trainer::new(meta.config, envs)?;
+        // MaMiC's F comes from the file itself: the run goes on with the F it began with,
+        // whatever `stages.subgoal_model` now holds.
+        let subgoals = if meta.config.algo == Algo::Mamic {
+            let device = torch_device(&meta.config.run.device)?;
+            let observation_size = envs.observation_size();
+            Some(Subgoals::load_from(ck, SUBGOALS_PART, path, observation_size, device)?)
+        } else {
+            None
+        };
+        let mut trainer = Trainer::build(meta.config, envs, subgoals)?;
         trainer.agent.load_from(ck, AGENT_PART, path, latest)?;
         trainer.progress = meta.progress;
         trainer.rng = Rng::from_state(meta.rng);
@@ -467,6 +531,7 @@ impl<E: GoalEnv> Trainer<E> {
             Algo::MicroG => "DDPG+micro-g",
             Algo::MicroSg => "DDPG+micro-sg",
             Algo::AlphaMix => "DDPG+alpha-mix",
+            Algo::Mamic => "DDPG+MaMiC",
         }
     }
 }

@@ -8,14 +8,7 @@ use common::*;
 use mamic_core::{Algo, CheckpointKind, Trainer};
 use mamic_nn::checkpoint::{Array, Checkpoint};
 use serde_json::json;
-use std::path::{Path, PathBuf};
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("mamic-disagree-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
+use std::path::Path;
 
 /// A point-mass trainer after one short epoch (the replay buffer holds episodes).
 fn trained() -> Trainer<PointMass> {
@@ -57,6 +50,10 @@ fn refusal(ck: &Checkpoint, path: &Path) -> String {
         Ok(_) => panic!("{}: accepted", path.display()),
         Err(e) => e.to_string(),
     }
+}
+
+fn scratch(name: &str) -> std::path::PathBuf {
+    scratch_dir("disagree", name)
 }
 
 #[test]

@@ -26,6 +26,7 @@ fn labelled_episode(e: usize) -> Episode {
         actions: vec![0.0; T * 4],
         activated: None,
         success: false,
+        stages: None,
     }
 }
 
@@ -226,6 +227,7 @@ fn receptor_rewards_use_the_activation_flag_after_the_step() {
             actions: vec![],
             activated: Some(vec![false]),
             success: false,
+            stages: None,
         };
         ep.obs.extend(obs.observation.iter().map(|&x| x as f32));
         let mut rewards = Vec::new();

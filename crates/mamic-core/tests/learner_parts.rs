@@ -11,6 +11,10 @@ use mamic_nn::checkpoint::{Array, Checkpoint};
 use mamic_nn::mlp::Mlp;
 use mamic_util::rng::Rng;
 
+fn tempdir(name: &str) -> std::path::PathBuf {
+    scratch_dir("core", name)
+}
+
 #[test]
 fn polyak_moves_targets_a_twentieth_of_the_way() {
     let mut rng = Rng::new(1);
@@ -150,43 +154,12 @@ fn config_errors_name_the_field() {
     );
 }
 
-fn tempdir(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("mamic-core-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn without_wall_clock(rows: &[mamic_core::metrics::MetricsRow]) -> Vec<String> {
-    rows.iter()
-        .map(|r| {
-            format!(
-                "{} {} {} {} {} {} {} {}",
-                r.epoch,
-                r.env_steps,
-                r.updates,
-                r.test_success,
-                r.train_success,
-                r.mean_q,
-                r.actor_loss,
-                r.critic_loss
-            )
-        })
-        .collect()
-}
-
 #[test]
 fn same_seed_same_metrics_and_resume_equals_uninterrupted() {
     let mut config = point_mass_config(Algo::Her, 5);
     config.schedule.epochs = 3;
     config.schedule.cycles_per_epoch = 4;
-    let run = |config: &TrainConfig| {
-        let mut t = Trainer::new(config.clone(), point_mass_envs(2)).unwrap();
-        while !t.is_finished() {
-            t.train_epoch(&mut |_| {}).unwrap();
-        }
-        without_wall_clock(&t.progress().metrics)
-    };
+    let run = |config: &TrainConfig| without_wall_clock(&train_to_end(config));
     let straight = run(&config);
     assert_eq!(straight, run(&config), "same seed, same metrics");
     // Two torch threads: the update's critic and actor halves at once, one libtorch
@@ -205,19 +178,8 @@ fn same_seed_same_metrics_and_resume_equals_uninterrupted() {
     // One epoch, checkpoint to disk, a new process's worth of state from the file, the rest.
     let dir = tempdir("resume");
     let path = dir.join("latest.safetensors");
-    let mut first = Trainer::new(config.clone(), point_mass_envs(2)).unwrap();
-    first.train_epoch(&mut |_| {}).unwrap();
-    first
-        .checkpoint(CheckpointKind::Latest)
-        .save(&path)
-        .unwrap();
-    drop(first);
-    let ck = Checkpoint::load(&path).unwrap();
-    let mut resumed = Trainer::from_checkpoint(&ck, &path, point_mass_envs(2)).unwrap();
-    while !resumed.is_finished() {
-        resumed.train_epoch(&mut |_| {}).unwrap();
-    }
-    assert_eq!(without_wall_clock(&resumed.progress().metrics), straight);
+    let ck = checkpoint_after_one_epoch(&config, &path);
+    assert_eq!(without_wall_clock(&resume_to_end(&ck, &path)), straight);
 }
 
 #[test]

@@ -8,32 +8,12 @@ use mamic_core::batch::sample_transitions;
 use mamic_core::config::{CurriculumConfig, ReplayStrategy};
 use mamic_core::curriculum::micro::{Micro, MicroGoals};
 use mamic_core::curriculum::region::FeasibleRegion;
-use mamic_core::metrics::MetricsRow;
 use mamic_core::replay::{Episode, EpisodeStore, GoalSource, ReplayBuffer};
 use mamic_core::trainer::CheckpointKind;
 use mamic_core::{Algo, TrainConfig, Trainer};
 use mamic_nn::checkpoint::Checkpoint;
 use mamic_sim::scene::Region;
 use mamic_util::rng::Rng;
-use std::path::PathBuf;
-
-fn tempdir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("mamic-micro-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-/// Every metric but the wall clock, the curriculum's columns included.
-fn without_wall_clock(rows: &[MetricsRow]) -> Vec<String> {
-    rows.iter()
-        .map(|r| {
-            let mut r = r.clone();
-            (r.epoch_seconds, r.wall_seconds) = (0.0, 0.0);
-            format!("{r:?}")
-        })
-        .collect()
-}
 
 /// A small point-mass run whose GAN trains twice per epoch (80 updates) and whose alpha
 /// rises after every epoch with generated goals.
@@ -48,12 +28,8 @@ fn micro_config(algo: Algo, seed: u64) -> TrainConfig {
     c
 }
 
-fn run(config: &TrainConfig) -> Vec<MetricsRow> {
-    let mut t = Trainer::new(config.clone(), point_mass_envs(2)).unwrap();
-    while !t.is_finished() {
-        t.train_epoch(&mut |_| {}).unwrap();
-    }
-    t.progress().metrics.clone()
+fn tempdir(name: &str) -> std::path::PathBuf {
+    scratch_dir("micro", name)
 }
 
 #[test]
@@ -61,7 +37,7 @@ fn curriculum_runs_repeat_with_their_seed_and_resume_exactly() {
     let dir = tempdir("resume");
     for algo in [Algo::MicroG, Algo::MicroSg, Algo::AlphaMix] {
         let config = micro_config(algo, 4);
-        let straight = run(&config);
+        let straight = train_to_end(&config);
         let columns: Vec<&str> = straight[0]
             .curriculum
             .iter()
@@ -85,39 +61,28 @@ fn curriculum_runs_repeat_with_their_seed_and_resume_exactly() {
         }
         assert_eq!(
             without_wall_clock(&straight),
-            without_wall_clock(&run(&config)),
+            without_wall_clock(&train_to_end(&config)),
             "{algo:?}: same seed, same metrics"
         );
         let mut other = config.clone();
         other.run.seed = 5;
         assert_ne!(
             without_wall_clock(&straight),
-            without_wall_clock(&run(&other)),
+            without_wall_clock(&train_to_end(&other)),
             "{algo:?}: another seed, other metrics"
         );
 
         // One epoch, the latest checkpoint to disk, a fresh trainer from it, the rest.
         let path = dir.join(format!("{}.safetensors", algo.name()));
-        let mut first = Trainer::new(config.clone(), point_mass_envs(2)).unwrap();
-        first.train_epoch(&mut |_| {}).unwrap();
-        first
-            .checkpoint(CheckpointKind::Latest)
-            .save(&path)
-            .unwrap();
-        drop(first);
-        let ck = Checkpoint::load(&path).unwrap();
+        let ck = checkpoint_after_one_epoch(&config, &path);
         assert!(ck.tensor("curriculum.pools.achieved").is_some());
         assert_eq!(
             ck.tensor("curriculum.gan.generator.0.weight").is_some(),
             algo != Algo::AlphaMix,
             "{algo:?}: the GAN is in the checkpoint"
         );
-        let mut resumed = Trainer::from_checkpoint(&ck, &path, point_mass_envs(2)).unwrap();
-        while !resumed.is_finished() {
-            resumed.train_epoch(&mut |_| {}).unwrap();
-        }
         assert_eq!(
-            without_wall_clock(&resumed.progress().metrics),
+            without_wall_clock(&resume_to_end(&ck, &path)),
             without_wall_clock(&straight),
             "{algo:?}: resumed after one epoch"
         );
@@ -173,6 +138,7 @@ fn labelled_buffer(episodes: usize) -> ReplayBuffer {
             actions: vec![0.0; T * 4],
             activated: None,
             success: false,
+            stages: None,
         })
         .collect();
     buffer.store(&eps, &mut Rng::new(0));
@@ -335,4 +301,126 @@ fn curriculum_config_errors_name_the_field() {
     config.set("algo=alpha-mix").unwrap();
     assert_eq!(config.algo, Algo::AlphaMix);
     assert_eq!(Algo::from_name("micro-sg"), Ok(Algo::MicroSg));
+}
+
+#[test]
+fn the_alpha_schedule_is_threshold_unless_omega_is_asked_for() {
+    use mamic_core::config::AlphaRule;
+    // A config of before `curriculum.alpha` keeps the threshold schedule.
+    let old = TrainConfig::from_toml(
+        "algo = \"micro-g\"\n[curriculum]\nalpha_step = 0.2\n",
+        "old.toml",
+    )
+    .unwrap();
+    assert_eq!(old.curriculum.alpha, AlphaRule::Threshold);
+    let omega = TrainConfig::from_toml("[curriculum]\nalpha = \"omega\"\n", "o.toml").unwrap();
+    assert_eq!(omega.curriculum.alpha, AlphaRule::Omega);
+    assert_eq!(
+        TrainConfig::from_toml(&omega.to_toml(), "round trip").unwrap(),
+        omega
+    );
+    // An unknown value names the field and the valid values, from a file and from --set.
+    let err = TrainConfig::from_toml("[curriculum]\nalpha = \"omaga\"\n", "c.toml")
+        .unwrap_err()
+        .to_string();
+    for part in ["c.toml", "curriculum.alpha", "omaga", "threshold, omega"] {
+        assert!(err.contains(part), "{part}: {err}");
+    }
+    let mut config = TrainConfig::default();
+    let err = config.set("curriculum.alpha=auto").unwrap_err().to_string();
+    for part in ["--set", "curriculum.alpha", "auto", "threshold, omega"] {
+        assert!(err.contains(part), "{part}: {err}");
+    }
+    config.set("curriculum.alpha=omega").unwrap();
+    assert_eq!(config.curriculum.alpha, AlphaRule::Omega);
+    for (assignment, field) in [
+        ("curriculum.omega_bandwidth=0", "curriculum.omega_bandwidth"),
+        ("curriculum.omega_beta=nan", "curriculum.omega_beta"),
+        ("curriculum.omega_goals=0", "curriculum.omega_goals"),
+    ] {
+        let err = config.set(assignment).unwrap_err().to_string();
+        assert!(err.contains(field), "{assignment}: {err}");
+    }
+}
+
+#[test]
+fn omega_runs_repeat_with_their_seed_and_resume_exactly() {
+    use mamic_core::config::AlphaRule;
+    let dir = tempdir("omega");
+    for algo in [Algo::MicroG, Algo::AlphaMix] {
+        let mut config = micro_config(algo, 4);
+        config.curriculum.alpha = AlphaRule::Omega;
+        let straight = train_to_end(&config);
+        let alphas: Vec<f64> = straight
+            .iter()
+            .map(|r| r.curriculum[0].value.unwrap())
+            .collect();
+        assert_eq!(
+            alphas[0], 0.0,
+            "{algo:?}: alpha_start until the first epoch's end"
+        );
+        for &alpha in &alphas[1..] {
+            assert!(alpha > 0.0 && alpha <= 1.0, "{algo:?}: {alphas:?}");
+        }
+        assert_ne!(
+            alphas[1..],
+            [0.1, 0.2],
+            "{algo:?}: not the threshold schedule's"
+        );
+        assert_eq!(
+            without_wall_clock(&straight),
+            without_wall_clock(&train_to_end(&config)),
+            "{algo:?}: same seed, same metrics"
+        );
+        let path = dir.join(format!("{}.safetensors", algo.name()));
+        let ck = checkpoint_after_one_epoch(&config, &path);
+        assert_eq!(
+            without_wall_clock(&resume_to_end(&ck, &path)),
+            without_wall_clock(&straight),
+            "{algo:?}: resumed after one epoch"
+        );
+    }
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn curricula_give_their_last_epochs_goals_to_draw_and_her_none() {
+    for algo in [Algo::Her, Algo::MicroG, Algo::MicroSg, Algo::AlphaMix] {
+        let mut trainer = Trainer::new(micro_config(algo, 3), point_mass_envs(2)).unwrap();
+        assert!(
+            trainer.curriculum().goals_to_draw().is_none(),
+            "{algo:?}: before an epoch"
+        );
+        let row = trainer.train_epoch(&mut |_| {}).unwrap();
+        let Some(goals) = trainer.curriculum().goals_to_draw() else {
+            assert_eq!(algo, Algo::Her);
+            continue;
+        };
+        assert_ne!(algo, Algo::Her);
+        // 2 cycles x 2 episodes x 2 workers went to the pools.
+        assert_eq!(
+            (goals.desired.len(), goals.achieved.len()),
+            (8, 8),
+            "{algo:?}"
+        );
+        // micro: the GAN first trains at update 30 (cycle 1): cycle 2's 4 episodes.
+        let generated = if algo == Algo::AlphaMix { 8 } else { 4 };
+        assert_eq!(goals.generated.len(), generated, "{algo:?}");
+        assert_eq!(Some(goals.alpha), row.curriculum[0].value, "{algo:?}");
+        assert_eq!(
+            goals.region,
+            Region {
+                lo: [-1.0; 3],
+                hi: [1.0; 3]
+            }
+        );
+        let buffer = trainer.buffer();
+        let behaviour: Vec<[f64; 3]> = (0..buffer.episode_count())
+            .map(|e| buffer.goal(e))
+            .collect();
+        assert!(
+            goals.generated.iter().all(|g| behaviour.contains(g)),
+            "{algo:?}: the goals drawn are the epoch's own behaviour goals"
+        );
+    }
 }

@@ -5,12 +5,53 @@
 use crate::render::{
     blend_rect, draw_line, draw_text, fill_rect, text_scale, RgbImage, INK, PAPER,
 };
+use std::path::Path;
 
 /// The world box a picture shows (m); both views keep one scale on both axes.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PlotArea {
     pub lo: [f64; 3],
     pub hi: [f64; 3],
+}
+
+impl PlotArea {
+    /// A goal region with room around it: `margin` on every side, and at least
+    /// `min_height` from its bottom up, so that a flat region (the table height of push
+    /// and slide) still shows what lies above it in the side view.
+    pub fn around(lo: [f64; 3], hi: [f64; 3], margin: f64, min_height: f64) -> Self {
+        let mut area = PlotArea {
+            lo: lo.map(|v| v - margin),
+            hi: hi.map(|v| v + margin),
+        };
+        area.hi[2] = area.hi[2].max(lo[2] + min_height);
+        area
+    }
+}
+
+/// Reads a picture written by [`crate::render::write_png_image`] (8-bit RGB) back, e.g.
+/// an epoch's picture into an animation of a run that was resumed.
+pub fn read_png_image(path: &Path) -> std::io::Result<RgbImage> {
+    let bad = |why: String| std::io::Error::other(format!("{}: {why}", path.display()));
+    let file = std::io::BufReader::new(std::fs::File::open(path)?);
+    let mut reader = png::Decoder::new(file)
+        .read_info()
+        .map_err(|e| bad(e.to_string()))?;
+    let mut pixels = vec![0; reader.output_buffer_size()];
+    let info = reader
+        .next_frame(&mut pixels)
+        .map_err(|e| bad(e.to_string()))?;
+    if (info.color_type, info.bit_depth) != (png::ColorType::Rgb, png::BitDepth::Eight) {
+        return Err(bad(format!(
+            "a {:?} {:?} PNG, not 8-bit RGB",
+            info.bit_depth, info.color_type
+        )));
+    }
+    pixels.truncate(info.buffer_size());
+    Ok(RgbImage {
+        width: info.width,
+        height: info.height,
+        pixels,
+    })
 }
 
 /// What one picture shows.
@@ -124,17 +165,7 @@ pub fn draw_goals(
     width: u32,
     height: u32,
 ) -> RgbImage {
-    let mut image = RgbImage {
-        width,
-        height,
-        pixels: [PAPER; 1]
-            .iter()
-            .cycle()
-            .take((width * height) as usize)
-            .flatten()
-            .copied()
-            .collect(),
-    };
+    let mut image = RgbImage::filled(width, height, PAPER);
     let scale = text_scale(&image);
     let band = (22 * scale) as f64;
     let gap = (8 * scale) as f64;
@@ -143,16 +174,9 @@ pub fn draw_goals(
     if panel_w < 8.0 || panel_h < 8.0 {
         return image; // too small to draw into
     }
-    draw_text(
-        &mut image,
-        gap as usize,
-        (3 * scale) as usize,
-        caption,
-        scale,
-        INK,
-    );
+    draw_text(&mut image, gap as usize, 3 * scale, caption, scale, INK);
     let mut x = gap as usize;
-    let legend_y = (12 * scale) as usize;
+    let legend_y = 12 * scale;
     for (label, color) in [
         ("DESIRED", DESIRED_COLOR),
         ("ACHIEVED", ACHIEVED_COLOR),
@@ -275,6 +299,16 @@ mod tests {
     }
 
     #[test]
+    fn the_area_around_a_flat_region_has_room_above_it() {
+        let close = |a: [f64; 3], b: [f64; 3]| (0..3).all(|i| (a[i] - b[i]).abs() < 1e-12);
+        let flat = PlotArea::around([1.0, 0.4, 0.42], [1.5, 1.1, 0.42], 0.1, 0.3);
+        assert!(close(flat.lo, [0.9, 0.3, 0.32]), "{flat:?}");
+        assert!(close(flat.hi, [1.6, 1.2, 0.72]), "{flat:?}");
+        let tall = PlotArea::around([1.0, 0.4, 0.42], [1.5, 1.1, 0.87], 0.1, 0.3);
+        assert!(close(tall.hi, [1.6, 1.2, 0.97]), "{tall:?}");
+    }
+
+    #[test]
     fn points_outside_the_area_are_left_out_and_a_tiny_picture_is_blank() {
         let outside = [[5.0, 5.0, 5.0], [f64::NAN, 0.7, 0.5]];
         let sets = GoalSets {
@@ -308,6 +342,12 @@ mod tests {
             png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&png).unwrap()));
         let reader = decoder.read_info().unwrap();
         assert_eq!((reader.info().width, reader.info().height), (320, 160));
+        drop(reader);
+        let back = read_png_image(&png).unwrap();
+        assert!(back == frames[0], "a picture reads back as written");
+        std::fs::write(&png, b"not a png").unwrap();
+        let error = read_png_image(&png).unwrap_err().to_string();
+        assert!(error.contains("goals_epoch_001.png"), "{error}");
         let gif_path = dir.join("goals.gif");
         crate::render::write_gif_images(&gif_path, &frames, 500).unwrap();
         let mut options = gif::DecodeOptions::new();

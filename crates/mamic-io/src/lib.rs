@@ -10,7 +10,9 @@
 //!   protocol on localhost;
 //! - [`demo_io`]: state-only demonstrations as MCAP, written and read back bit for bit;
 //! - [`goal_plot`]: a curriculum's desired, achieved and generated goals over the table
-//!   (top and side views), per epoch and as an animation.
+//!   (top and side views), per epoch and as an animation;
+//! - [`signal_plot`]: signals over time in a grid of line plots with marked steps (the
+//!   sub-goal extraction's Fig. 4).
 //!
 //! Every file is written atomically. It depends on mamic-sim's data types, never the
 //! other way: an env-only user (or the Python environments) does not compile it unless
@@ -23,6 +25,7 @@ mod mcap_file;
 pub mod record;
 pub mod render;
 mod scene_messages;
+pub mod signal_plot;
 
 pub use demo_io::{read_demos, write_demos};
 #[cfg(feature = "live")]

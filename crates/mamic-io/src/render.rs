@@ -132,6 +132,20 @@ pub struct RgbImage {
 }
 
 impl RgbImage {
+    /// A `width` x `height` picture of one colour.
+    pub fn filled(width: u32, height: u32, color: [u8; 3]) -> RgbImage {
+        RgbImage {
+            width,
+            height,
+            pixels: color
+                .iter()
+                .copied()
+                .cycle()
+                .take(3 * width as usize * height as usize)
+                .collect(),
+        }
+    }
+
     /// The colour at (x, y); panics if the pixel is outside the picture.
     pub fn pixel(&self, x: u32, y: u32) -> [u8; 3] {
         assert!(

@@ -374,7 +374,7 @@ fn the_fingers_open_in_two_steps_and_close_in_three_like_fetchs() {
     let mut e = env(SceneKind::PickAndPlace);
     let obs = e.reset(Some(0));
     let hold = obs.observation[..3].to_vec();
-    let mut step = |e: &mut FetchEnv, fingers: f64| {
+    let step = |e: &mut FetchEnv, fingers: f64| {
         let p = e.world().grip_position();
         let a: Vec<f64> = (0..3)
             .map(|i| ((hold[i] - p[i]) * 20.0).clamp(-1.0, 1.0))

@@ -14,14 +14,20 @@
 //!   batch 64, 1000 iterations) on standardised inputs and outputs, with its own seeded
 //!   [`mamic_util::Rng`]; its held-out error; its whole state (network, optimiser,
 //!   standardisation, random state, config) in a [`mamic_nn::Checkpoint`];
+//! - [`Demonstration`], [`start_state`]: a demonstration's rows as the extraction reads
+//!   them and F's input (first observation, then desired goal), from plain vectors;
+//! - [`SubgoalModel`]: F in a file with what its outputs mean ([`ModelInfo`]: each
+//!   sub-goal's goal space, the extraction settings, the held-out error), as `mamic
+//!   extract` writes it and the learner reads it;
 //! - [`ExtractionConfig`], [`RegressorConfig`]: serde settings, defaults = the paper's
 //!   where it gives them, each with `validate()` naming the field out of range.
 //!
 //! Same seed, same inputs, same device: bit-identical training and predictions (CPU).
 //!
-//! It knows nothing of robots, environments, scenes, file formats or training runs: a
-//! demonstration is a trajectory of goal-space vectors ([`GoalTrajectory`]), a start
-//! state a plain vector. Reading demonstrations and running the stages is the caller's
+//! It knows nothing of robots, environments, scenes, demonstration files or training
+//! runs: a demonstration is a trajectory of goal-space vectors ([`GoalTrajectory`]), a
+//! start state a plain vector, a scene and a goal space names the caller gives (F's own
+//! file is a mamic-nn checkpoint). Reading demonstrations and running the stages is the caller's
 //! (mamic-core's, mamic-cli's) business. Of mamic's crates it depends on mamic-nn and
 //! mamic-util only (besides tch, serde and thiserror); its tests roll out mamic-sim's
 //! scripted experts (a dev-dependency).
@@ -29,9 +35,13 @@
 #![allow(clippy::manual_is_multiple_of)]
 
 pub mod config;
+pub mod demo;
 pub mod extract;
+pub mod model;
 pub mod regressor;
 
 pub use config::{ExtractionConfig, ReadAt, RegressorConfig, SpaceRule, SubgoalError};
+pub use demo::{start_state, Demonstration};
 pub use extract::{choose_peaks, extract, signals, Extraction, GoalTrajectory, Peak, SubgoalSpace};
+pub use model::{ModelInfo, SubgoalModel, MODEL_FORMAT};
 pub use regressor::{Standardisation, SubgoalRegressor, TrainReport};

@@ -5,7 +5,7 @@
 //! Measured figures are in each test's doc; each test prints its own.
 use mamic_sim::{expert::expert_for, run_episode, FetchEnv, SceneConfig, SceneKind, Trajectory};
 use mamic_subgoals::{
-    extract, Extraction, ExtractionConfig, GoalTrajectory, RegressorConfig, SubgoalRegressor,
+    extract, Demonstration, Extraction, ExtractionConfig, RegressorConfig, SubgoalRegressor,
     SubgoalSpace,
 };
 use tch::Device;
@@ -26,21 +26,21 @@ fn distance(a: &[f64], b: &[f64]) -> f64 {
         .sqrt()
 }
 
-/// The extraction of one episode, with the gripper as the second goal space.
+/// One episode as the extraction reads it, with the gripper (observation 0..3) as the
+/// second goal space.
+fn demonstration(t: &Trajectory) -> Demonstration {
+    Demonstration::from_rows(
+        &t.observations,
+        &t.achieved_goals,
+        &t.desired_goals,
+        Some(0..3),
+    )
+    .unwrap()
+}
+
+/// The extraction of one episode.
 fn extract_episode(config: &ExtractionConfig, t: &Trajectory) -> Extraction {
-    let achieved = t.achieved_goals.as_flattened();
-    let gripper: Vec<f64> = t
-        .observations
-        .iter()
-        .flat_map(|o| o[0..3].to_vec())
-        .collect();
-    let trajectory = GoalTrajectory {
-        dim: 3,
-        achieved,
-        desired: &t.desired_goals[0],
-        other: Some(&gripper),
-    };
-    extract(config, &trajectory).unwrap()
+    extract(config, &demonstration(t).trajectory()).unwrap()
 }
 
 /// The first state where the object is more than 1 mm from its start, if any.
@@ -261,8 +261,7 @@ fn f_learns_the_push_contact_point_from_the_start_state() {
     for t in &demos {
         let e = extract_episode(&config, t);
         if let Some(first) = e.peaks.first() {
-            starts.extend(t.observations[0].iter().map(|&v| v as f32));
-            starts.extend(t.desired_goals[0].iter().map(|&v| v as f32));
+            starts.extend_from_slice(demonstration(t).start_state());
             subgoals.extend(first.subgoal.iter().map(|&v| v as f32));
         }
     }

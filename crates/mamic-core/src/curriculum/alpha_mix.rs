@@ -67,6 +67,10 @@ impl Curriculum for AlphaMix {
         Some(self.book.schedule.alpha())
     }
 
+    fn goals_to_draw(&self) -> Option<&super::book::GoalPicture> {
+        self.book.picture()
+    }
+
     fn save_into(&self, checkpoint: &mut Checkpoint, prefix: &str) {
         self.book.save_into(checkpoint, prefix);
     }

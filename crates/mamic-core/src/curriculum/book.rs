@@ -1,6 +1,7 @@
 //! What the alpha curricula (micro-g, micro-sg, alpha-mix) record, and the metrics
 //! columns they report from it: the goal pools, the alpha schedule, and the epoch's
-//! generated behaviour goals with their successes.
+//! generated behaviour goals with their successes; and, from the epoch that ended last,
+//! the goals a picture of it shows ([`GoalPicture`]).
 use super::alpha::AlphaSchedule;
 use super::pool::GoalPools;
 use super::region::FeasibleRegion;
@@ -9,8 +10,31 @@ use crate::error::Result;
 use crate::metrics::MetricValue;
 use crate::replay::{Episode, GOAL_SIZE};
 use mamic_nn::checkpoint::Checkpoint;
+use mamic_sim::scene::Region;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+
+/// The most goals of each kind a picture shows (the pools' most recent, the epoch's
+/// last generated ones): enough to show the distributions, few enough to tell the dots
+/// apart and to keep the pictures small.
+pub const PICTURE_GOALS: usize = 1000;
+
+/// What a picture of an alpha curriculum's last epoch shows
+/// ([`super::Curriculum::goals_to_draw`]): taken from what the epoch recorded anyway,
+/// so drawing it changes nothing in the run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GoalPicture {
+    /// The alpha the epoch ran with (metrics.csv's `alpha` of its row).
+    pub alpha: f64,
+    /// The most recent desired and final achieved goals of the pools at the epoch's end.
+    pub desired: Vec<[f64; GOAL_SIZE]>,
+    pub achieved: Vec<[f64; GOAL_SIZE]>,
+    /// The epoch's generated behaviour goals (alpha-mix: its mixture's goals), the last
+    /// [`PICTURE_GOALS`] of them; none in an epoch before the GAN first trained.
+    pub generated: Vec<[f64; GOAL_SIZE]>,
+    /// The scene's feasible goal region.
+    pub region: Region,
+}
 
 /// The metrics columns of an alpha curriculum, in order:
 /// - `alpha`: the alpha the epoch ran with (a rise at its end shows in the next row);
@@ -50,6 +74,9 @@ pub struct GoalBook {
     pub pools: GoalPools,
     pub schedule: AlphaSchedule,
     epoch: EpochGoals,
+    /// The last ended epoch's picture; not in the checkpoint: it decides nothing, and a
+    /// run writes it before the checkpoint of its epoch (`run::train_with`).
+    picture: Option<GoalPicture>,
 }
 
 impl GoalBook {
@@ -59,7 +86,13 @@ impl GoalBook {
             pools: GoalPools::new(config.pool_size),
             schedule: AlphaSchedule::new(config),
             epoch: EpochGoals::default(),
+            picture: None,
         }
+    }
+
+    /// The goals of the epoch that ended last, to draw (None before the first's end).
+    pub fn picture(&self) -> Option<&GoalPicture> {
+        self.picture.as_ref()
     }
 
     /// Keeps a round's goals in the pools and, where their behaviour goals were
@@ -74,7 +107,7 @@ impl GoalBook {
         }
     }
 
-    /// The epoch's metrics (`COLUMNS`), then the schedule's step.
+    /// The epoch's metrics (`COLUMNS`) and picture, then the schedule's step.
     pub fn end_epoch(&mut self) -> Vec<MetricValue> {
         let epoch = std::mem::take(&mut self.epoch);
         let n = epoch.goals.len();
@@ -100,7 +133,15 @@ impl GoalBook {
                 mean_nearest(&epoch.goals, self.pools.achieved.flat()),
             ),
         ];
-        self.schedule.end_epoch(success);
+        let shown = epoch.goals.len().saturating_sub(PICTURE_GOALS);
+        self.picture = Some(GoalPicture {
+            alpha: self.schedule.alpha(),
+            desired: self.pools.desired.recent(PICTURE_GOALS),
+            achieved: self.pools.achieved.recent(PICTURE_GOALS),
+            generated: epoch.goals[shown..].to_vec(),
+            region: self.region.region(),
+        });
+        self.schedule.end_epoch(success, &self.pools);
         values
     }
 

@@ -70,11 +70,11 @@ impl Micro {
     }
 
     /// Whether G has trained at all: until then its goals are an untrained network's.
-    fn generator_trained(&self) -> bool {
+    pub(super) fn generator_trained(&self) -> bool {
         self.gan.iterations_trained() > 0
     }
 
-    fn generate(&mut self, n: usize) -> Vec<[f64; GOAL_SIZE]> {
+    pub(super) fn generate(&mut self, n: usize) -> Vec<[f64; GOAL_SIZE]> {
         let generated = self.gan.sample(n);
         self.book.region.from_gan(&generated)
     }
@@ -181,6 +181,10 @@ impl Curriculum for Micro {
 
     fn alpha(&self) -> Option<f64> {
         Some(self.book.schedule.alpha())
+    }
+
+    fn goals_to_draw(&self) -> Option<&super::book::GoalPicture> {
+        self.book.picture()
     }
 
     fn save_into(&self, checkpoint: &mut Checkpoint, prefix: &str) {

@@ -15,16 +15,24 @@
 //! control ([`alpha_mix::AlphaMix`]). The three share the goal pools, the alpha schedule
 //! and the metrics ([`book::GoalBook`]), in the scene's feasible goal region
 //! ([`region::FeasibleRegion`]).
+//!
+//! `mamic` ([`mamic::Mamic`]) is the macro curriculum: episodes in stages towards the
+//! sub-goals of F, learnt one stage at a time with a micro curriculum inside the stage
+//! being learnt; its test episodes pursue the task through F's sub-goals
+//! ([`Curriculum::test_goals`]).
 pub mod alpha;
 pub mod alpha_mix;
 pub mod book;
 pub mod her;
+pub mod mamic;
 pub mod micro;
 pub mod pool;
 pub mod region;
 
 use crate::config::{Algo, TrainConfig};
 use crate::error::{CoreError, Result};
+use crate::evaluate::Evaluation;
+use crate::stages::GoalSpace;
 use crate::goals::BehaviourGoals;
 use crate::metrics::MetricValue;
 use crate::relabel::{GoalRelabeler, HerRelabeler};
@@ -56,6 +64,13 @@ pub trait Curriculum: BehaviourGoals + GoalRelabeler {
         None
     }
 
+    /// The desired, achieved and generated goals of the epoch that ended last, for its
+    /// picture (None: HER, which has no goals of its own, and any curriculum before its
+    /// first epoch's end). Only reads what the epoch recorded: drawing it changes nothing.
+    fn goals_to_draw(&self) -> Option<&book::GoalPicture> {
+        None
+    }
+
     /// Writes its state under `prefix` (latest checkpoints only: a best checkpoint is
     /// the policy alone).
     fn save_into(&self, _checkpoint: &mut Checkpoint, _prefix: &str) {}
@@ -63,6 +78,32 @@ pub trait Curriculum: BehaviourGoals + GoalRelabeler {
     /// Reads what `save_into` wrote into a curriculum built from the same config.
     fn load_from(&mut self, _checkpoint: &Checkpoint, _prefix: &str, _path: &Path) -> Result<()> {
         Ok(())
+    }
+
+    /// The epoch's test episodes, before `end_epoch` (MaMiC's stage schedule reads them).
+    fn observe_test(&mut self, _test: &Evaluation) {}
+
+    /// Staged curricula (MaMiC): the sub-goal stages' goal spaces; episodes then run in
+    /// stages and the policy sees the stage index (`crate::stages`). None otherwise.
+    fn stage_spaces(&self) -> Option<Vec<GoalSpace>> {
+        None
+    }
+
+    /// The stage being learnt (0-based), where the curriculum has stages.
+    fn stage(&self) -> Option<usize> {
+        None
+    }
+
+    /// The goals of test episodes where they are not simply the task's (a staged
+    /// policy's: through F's sub-goals). None: the task's (`goals::TaskGoals`).
+    fn test_goals(&mut self) -> Option<&mut dyn BehaviourGoals> {
+        None
+    }
+
+    /// The sub-goal model a staged policy needs at test time: it travels in both
+    /// checkpoint kinds.
+    fn subgoals(&self) -> Option<&mamic::Subgoals> {
+        None
     }
 }
 
@@ -75,6 +116,9 @@ pub struct Setting {
     pub device: tch::Device,
     /// Whether the agent computes on the `gemm` crate (the GAN follows it).
     pub gemm_crate: bool,
+    /// MaMiC's sub-goal model F (read from `stages.subgoal_model`, or from a checkpoint
+    /// by the caller); None for the other curricula.
+    pub subgoals: Option<mamic::Subgoals>,
 }
 
 /// The curriculum of `config.algo`.
@@ -102,6 +146,23 @@ pub fn for_config(config: &TrainConfig, setting: Setting) -> Result<Box<dyn Curr
                 book: book::GoalBook::new(c, region),
                 relabeler: her,
             }))
+        }
+        Algo::Mamic => {
+            let subgoals = setting.subgoals.ok_or_else(|| {
+                CoreError::Invalid(
+                    "--algo mamic needs the sub-goal model F (`stages.subgoal_model`)".into(),
+                )
+            })?;
+            return Ok(Box::new(mamic::Mamic::new(
+                subgoals,
+                c,
+                &config.stages,
+                config.replay.strategy,
+                region,
+                setting.gan_seed,
+                setting.device,
+                setting.gemm_crate,
+            )?));
         }
         Algo::Her | Algo::Ddpg => unreachable!("the plain curriculum is built above"),
     };

@@ -45,6 +45,25 @@ impl GoalPool {
         [g[0], g[1], g[2]]
     }
 
+    /// The most recent `n` goals held (all if fewer), oldest first.
+    pub fn recent(&self, n: usize) -> Vec<[f64; GOAL_SIZE]> {
+        let len = self.len();
+        // The oldest held goal's slot: 0 until the pool is full, then the next to replace.
+        let oldest = if (self.pushed as usize) <= self.capacity {
+            0
+        } else {
+            (self.pushed % self.capacity as u64) as usize
+        };
+        (len - n.min(len)..len)
+            .map(|age| self.get((oldest + age) % len))
+            .collect()
+    }
+
+    /// [`GoalPool::recent`] as flat rows of 3.
+    pub fn recent_flat(&self, n: usize) -> Vec<f64> {
+        self.recent(n).into_iter().flatten().collect()
+    }
+
     pub fn push(&mut self, goal: [f64; GOAL_SIZE]) {
         if self.len() < self.capacity {
             self.goals.extend_from_slice(&goal);
@@ -152,5 +171,14 @@ mod tests {
         }
         let held: Vec<f64> = (0..pool.len()).map(|i| pool.get(i)[0]).collect();
         assert_eq!(held, vec![3.0, 4.0, 2.0]);
+        let first = |goals: Vec<[f64; GOAL_SIZE]>| goals.iter().map(|g| g[0]).collect::<Vec<_>>();
+        assert_eq!(first(pool.recent(2)), [3.0, 4.0], "newest last");
+        assert_eq!(first(pool.recent(9)), [2.0, 3.0, 4.0], "all, oldest first");
+        let mut filling = GoalPool::new(5);
+        for i in 0..3 {
+            filling.push([i as f64, 0.0, 0.0]);
+        }
+        assert_eq!(first(filling.recent(2)), [1.0, 2.0]);
+        assert_eq!(filling.recent_flat(1), [2.0, 0.0, 0.0]);
     }
 }

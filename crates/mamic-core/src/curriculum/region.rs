@@ -35,6 +35,11 @@ impl FeasibleRegion {
         Ok(FeasibleRegion { region, free })
     }
 
+    /// The scene's region itself.
+    pub fn region(&self) -> Region {
+        self.region
+    }
+
     /// The GAN's box: the region's free dimensions.
     pub fn gan_box(&self) -> GoalBox {
         let pick = |b: &[f64; GOAL_SIZE]| self.free.iter().map(|&i| b[i] as f32).collect();

@@ -113,3 +113,60 @@ pub fn point_mass_envs(n: usize) -> mamic_sim::vec_env::VecEnv<PointMass> {
     mamic_sim::vec_env::VecEnv::from_envs((0..n).map(|_| PointMass::default()).collect(), 1)
         .expect("at least one env")
 }
+
+/// A fresh, empty directory under the system's temp dir, per test binary, process and
+/// `name`.
+pub fn scratch_dir(prefix: &str, name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("mamic-{prefix}-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Metrics rows without their wall-clock fields: what a fixed seed makes bit-identical.
+pub fn without_wall_clock(rows: &[mamic_core::metrics::MetricsRow]) -> Vec<String> {
+    rows.iter()
+        .map(|r| {
+            let mut r = r.clone();
+            (r.epoch_seconds, r.wall_seconds) = (0.0, 0.0);
+            format!("{r:?}")
+        })
+        .collect()
+}
+
+/// A point-mass run on 2 workers trained to its end; its metrics.
+pub fn train_to_end(config: &mamic_core::TrainConfig) -> Vec<mamic_core::metrics::MetricsRow> {
+    let mut trainer = mamic_core::Trainer::new(config.clone(), point_mass_envs(2)).unwrap();
+    while !trainer.is_finished() {
+        trainer.train_epoch(&mut |_| {}).unwrap();
+    }
+    trainer.progress().metrics.clone()
+}
+
+/// One epoch of a point-mass run on 2 workers, its latest checkpoint saved to `path` and
+/// read back, as a new process would.
+pub fn checkpoint_after_one_epoch(
+    config: &mamic_core::TrainConfig,
+    path: &std::path::Path,
+) -> mamic_nn::checkpoint::Checkpoint {
+    let mut first = mamic_core::Trainer::new(config.clone(), point_mass_envs(2)).unwrap();
+    first.train_epoch(&mut |_| {}).unwrap();
+    first
+        .checkpoint(mamic_core::trainer::CheckpointKind::Latest)
+        .save(path)
+        .unwrap();
+    mamic_nn::checkpoint::Checkpoint::load(path).unwrap()
+}
+
+/// A fresh trainer from checkpoint `ck` (read from `path`) trained to the end; all its
+/// metrics, those of the epochs before the checkpoint included.
+pub fn resume_to_end(
+    ck: &mamic_nn::checkpoint::Checkpoint,
+    path: &std::path::Path,
+) -> Vec<mamic_core::metrics::MetricsRow> {
+    let mut resumed = mamic_core::Trainer::from_checkpoint(ck, path, point_mass_envs(2)).unwrap();
+    while !resumed.is_finished() {
+        resumed.train_epoch(&mut |_| {}).unwrap();
+    }
+    resumed.progress().metrics.clone()
+}

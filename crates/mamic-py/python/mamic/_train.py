@@ -85,18 +85,26 @@ def _failure(command, result):
     return rest[-1] if rest else f"mamic {command} exited with status {result.returncode}"
 
 
-def train(scene, algo="her", epochs=None, seed=None, workers=None, config=None, out=None, overrides=None, quiet=True):
+def train(scene, algo=None, epochs=None, seed=None, workers=None, config=None, out=None, overrides=None, quiet=True):
     """Trains with the Rust learner and returns the metrics, one dict per epoch.
 
-    ``algo``: ``her``, ``ddpg``, or a micro curriculum: ``micro-g``, ``micro-sg``,
+    ``algo``: ``her``, ``ddpg``, a micro curriculum: ``micro-g``, ``micro-sg``,
     ``alpha-mix`` (as ``mamic train --algo``; their metrics add ``alpha``,
-    ``gen_success``, ``gen_feasible``, ``gen_to_desired`` and ``gen_to_achieved``).
+    ``gen_success``, ``gen_feasible``, ``gen_to_desired`` and ``gen_to_achieved``), or
+    ``mamic`` (sub-goals from demonstrations learnt in stages; adds ``stage`` and
+    ``subgoal_1``...). None: the scene's preset, as ``mamic train <scene>``: ``mamic``
+    for ``receptor`` (its F prepared from cached scripted demonstrations on the first
+    run), ``her`` elsewhere.
     ``config``: a TOML file path; ``overrides``: {"section.field": value} (``--set``),
     e.g. {"curriculum.gan_iterations": 50}.
     Raises RuntimeError with the trainer's message when it fails."""
     # Always name the run directory, so that the metrics are read from where they were written.
-    run_dir = Path(out) if out is not None else Path("runs") / f"{scene}-{algo}-seed{seed or 0}"
-    args = [_binary(), "train", scene, "--algo", algo, "--out", str(run_dir)]
+    # The CLI's default directory name, with the preset's algorithm where none is given.
+    named = algo if algo is not None else ("mamic" if scene == "receptor" else "her")
+    run_dir = Path(out) if out is not None else Path("runs") / f"{scene}-{named}-seed{seed or 0}"
+    args = [_binary(), "train", scene, "--out", str(run_dir)]
+    if algo is not None:
+        args += ["--algo", algo]
     for flag, value in (("--epochs", epochs), ("--seed", seed), ("--workers", workers), ("--config", config)):
         if value is not None:
             args += [flag, str(value)]
@@ -119,6 +127,27 @@ def evaluate(target, episodes=100, seed=12345):
     if result.returncode != 0:
         raise RuntimeError(_failure("eval", result))
     return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def extract(demos, out, subgoals=2, seed=0, force=False):
+    """Sub-goals from demonstrations and the sub-goal extractor F, as ``mamic extract``:
+    ``demos`` is an MCAP file of ``mamic demo`` (or ``mamic.make`` episodes recorded by
+    it), ``out`` the directory that receives ``subgoals.safetensors`` (F),
+    ``subgoal_stats.csv``, ``f_error.csv`` and ``fig4.png``. Returns a dict: ``model``
+    (F's path), ``stats`` and ``f_error`` (the two tables as lists of dicts).
+    Raises RuntimeError with the command's message when it fails."""
+    args = [_binary(), "extract", str(demos), "--subgoals", str(subgoals), "--seed", str(seed), "-o", str(out)]
+    if force:
+        args.append("--force")
+    result = subprocess.run(args, capture_output=True, text=True)
+    if result.returncode != 0:
+        raise RuntimeError(_failure("extract", result))
+
+    def table(name):
+        with open(Path(out) / name, newline="") as f:
+            return list(csv.DictReader(f))
+
+    return {"model": Path(out) / "subgoals.safetensors", "stats": table("subgoal_stats.csv"), "f_error": table("f_error.csv")}
 
 
 def read_metrics(run_dir):
@@ -171,6 +200,13 @@ def _check_policy(path, meta, tensors, prefix="agent"):
         layers, units = int(ddpg["hidden_layers"]), int(ddpg["hidden_units"])
     except (KeyError, TypeError, ValueError) as e:
         raise ValueError(f"{path}: metadata `trainer` has no config with the scene, ddpg and normalizer ({e!r})") from None
+    if config.get("algo") == "mamic":
+        # A MaMiC policy acts in stages, its goal moving through the sub-goals its model F
+        # predicts from the start state: not a plain observation -> action map.
+        raise ValueError(
+            f"{path}: a MaMiC policy (algo mamic) acts in stages with its sub-goal model; "
+            "evaluate it with mamic.evaluate (or `mamic eval`), which runs the stages"
+        )
     try:
         obs_size = _mamic.observation_size(scene)
     except ValueError as e:
