@@ -20,6 +20,7 @@ use std::time::Instant;
 mod bench;
 pub mod extract;
 mod live;
+pub mod sweep;
 mod train;
 
 #[derive(Parser)]
@@ -81,6 +82,10 @@ enum Command {
     Train(train::TrainArgs),
     /// Evaluate a trained policy on deterministic episodes.
     Eval(train::EvalArgs),
+    /// Train every point of a sweep spec (scenes x algos x seeds x override sets), each
+    /// its own `mamic train`, N at a time; finished points are skipped, interrupted ones
+    /// resumed.
+    Sweep(sweep::SweepArgs),
     /// Measure speed.
     Bench {
         #[command(subcommand)]
@@ -230,6 +235,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Extract(args) => extract::extract_verb(args),
         Command::Train(args) => train::train(args),
         Command::Eval(args) => train::eval(args),
+        Command::Sweep(args) => sweep::sweep_verb(args),
     }
 }
 

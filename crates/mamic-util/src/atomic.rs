@@ -74,6 +74,22 @@ impl PendingFile {
     }
 }
 
+/// Whether `name` is a temporary file of an atomic write of `dest` (`.<dest>.<pid>.<n>.tmp`,
+/// what [`PendingFile`] creates).
+pub fn is_temp_file_of(name: &str, dest: &str) -> bool {
+    name.strip_prefix('.')
+        .and_then(|n| n.strip_prefix(dest))
+        .and_then(|n| n.strip_prefix('.'))
+        .and_then(|n| n.strip_suffix(".tmp"))
+        .is_some_and(|ids| {
+            let parts: Vec<&str> = ids.split('.').collect();
+            parts.len() == 2
+                && parts
+                    .iter()
+                    .all(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit()))
+        })
+}
+
 /// Removes the temporary files that writers of `dest_names` in `dir` left behind when
 /// their process was killed (`.<name>.<pid>.<n>.tmp`). Call it only while no other
 /// process writes there. Returns how many were removed.
@@ -82,22 +98,7 @@ pub fn remove_stale_temp_files(dir: &Path, dest_names: &[&str]) -> io::Result<us
     for entry in std::fs::read_dir(dir)? {
         let name = entry?.file_name();
         let name = name.to_string_lossy();
-        let Some(inner) = name.strip_prefix('.').and_then(|n| n.strip_suffix(".tmp")) else {
-            continue;
-        };
-        let ours = dest_names.iter().any(|dest| {
-            inner
-                .strip_prefix(dest)
-                .and_then(|rest| rest.strip_prefix('.'))
-                .is_some_and(|ids| {
-                    let parts: Vec<&str> = ids.split('.').collect();
-                    parts.len() == 2
-                        && parts
-                            .iter()
-                            .all(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit()))
-                })
-        });
-        if ours {
+        if dest_names.iter().any(|dest| is_temp_file_of(&name, dest)) {
             std::fs::remove_file(dir.join(&*name))?;
             removed += 1;
         }
@@ -134,6 +135,15 @@ pub fn write_bytes_atomically(path: &Path, bytes: &[u8]) -> io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn temp_files_of_a_name_are_told_from_other_files() {
+        assert!(is_temp_file_of(".config.toml.123.0.tmp", "config.toml"));
+        assert!(!is_temp_file_of(".config.toml.x.0.tmp", "config.toml"));
+        assert!(!is_temp_file_of(".config.toml.1.tmp", "config.toml"));
+        assert!(!is_temp_file_of("config.toml", "config.toml"));
+        assert!(!is_temp_file_of(".metrics.csv.1.2.tmp", "config.toml"));
+    }
 
     #[test]
     fn stale_temp_files_of_the_named_files_are_removed_and_nothing_else() {
