@@ -234,10 +234,42 @@ mod tests {
         assert!(close(&acc, &(g.mm(&w) + 1.0)));
     }
 
+    /// Whether `product` (float32) is the exact product `bias + a b` as far as float32
+    /// arithmetic allows, for a sum of k terms with u = 2^-24, the exact product and the
+    /// scale S = |bias| + |a| |b| computed in float64: every element within the bound that
+    /// holds for any order of summation, |error| <= k u / (1 - k u) S (Higham, Accuracy
+    /// and Stability of Numerical Algorithms, 3.1), and the root-mean-square error within
+    /// sqrt(k) u rms(S), the size of rounding errors that do not pile up. Two correct
+    /// float32 products that sum in different orders (ours, libtorch's, each CPU's
+    /// kernels) meet both; a wrong element, or an error that grows with k, does not. (A
+    /// fixed tolerance between ours and libtorch's held on AVX2 and failed on Zen 5's
+    /// AVX-512 kernels at 2048 rows: ours 1.9e-4 and libtorch's 6.0e-5 from the exact
+    /// product, whose elements reach 200.) Returns the two errors over their bounds.
+    fn rounding_errors(product: &Tensor, a: &Tensor, b: &Tensor, bias: Option<&Tensor>) -> (f64, f64) {
+        let (a, b) = (a.to_kind(Kind::Double), b.to_kind(Kind::Double));
+        let mut exact = a.mm(&b);
+        let mut scale = a.abs().mm(&b.abs());
+        let mut terms = a.size()[1];
+        if let Some(bias) = bias {
+            exact += bias.to_kind(Kind::Double);
+            scale += bias.to_kind(Kind::Double).abs();
+            terms += 1;
+        }
+        assert_eq!(product.size(), exact.size());
+        if exact.numel() == 0 {
+            return (0.0, 0.0);
+        }
+        let (k, u) = (terms.max(1) as f64, 2f64.powi(-24));
+        let error = (product.to_kind(Kind::Double) - exact).abs();
+        let worst = f64::try_from((&error / (&scale * (k * u / (1.0 - k * u)) + f64::MIN_POSITIVE)).max()).unwrap();
+        let rms = |t: &Tensor| f64::try_from(t.square().mean(Kind::Double).sqrt()).unwrap();
+        (worst, rms(&error) / (k.sqrt() * u * rms(&scale) + f64::MIN_POSITIVE))
+    }
+
     #[test]
-    fn products_equal_libtorch_at_the_networks_sizes() {
+    fn products_at_the_networks_sizes_are_exact_to_float32_rounding_like_libtorchs() {
         tch::manual_seed(5);
-        // (rows, inputs, outputs) of the layers: batch 256 or a few acting envs.
+        // (rows, inputs, outputs) of the layers: batch 256 or 2048, or a few acting envs.
         for (rows, n_in, n_out) in [
             (256, 28, 256),
             (256, 256, 256),
@@ -253,15 +285,16 @@ mod tests {
             let bias = Tensor::randn([n_out], (Kind::Float, Device::Cpu));
             let g = Tensor::randn([rows, n_out], (Kind::Float, Device::Cpu));
             let shape = format!("rows {rows}, {n_in} -> {n_out}");
-            assert!(
-                close(&linear(&x, &w, &bias, false), &bias.addmm(&x, &w.tr())),
-                "forward, {shape}"
-            );
-            assert!(close(&matmul(&g, &w), &g.mm(&w)), "input gradient, {shape}");
-            assert!(
-                close(&matmul(&g.tr(), &x), &g.tr().mm(&x)),
-                "weight gradient, {shape}"
-            );
+            for (what, ours, theirs, a, b, bias) in [
+                ("forward", linear(&x, &w, &bias, false), bias.addmm(&x, &w.tr()), &x, w.tr(), Some(&bias)),
+                ("input gradient", matmul(&g, &w), g.mm(&w), &g, w.shallow_clone(), None),
+                ("weight gradient", matmul(&g.tr(), &x), g.tr().mm(&x), &g.tr(), x.shallow_clone(), None),
+            ] {
+                for (who, product) in [("ours", &ours), ("libtorch", &theirs)] {
+                    let (worst, rms) = rounding_errors(product, a, &b, bias);
+                    assert!(worst <= 1.0 && rms <= 1.0, "{who}: {what}, {shape}: element error {worst:.2} of its bound, rms error {rms:.2} of its bound");
+                }
+            }
         }
     }
 
