@@ -295,12 +295,14 @@ fn write_goal_pictures(trainer: &Trainer<FetchEnv>, run_dir: &Path) -> mamic_cor
         region: Some((lo, hi)),
         table_top: None,
     };
-    let caption = format!(
-        "{} {}  EPOCH {epoch}  ALPHA {:.2}",
-        config.scene.name,
-        config.algo.name(),
-        goals.alpha
-    );
+    // MaMiC: the stage the pictured goals belong to, the epoch's `stage` column (the
+    // stage learnt in it).
+    let stage = trainer.curriculum().stage_spaces().and_then(|subgoals| {
+        let row = trainer.progress().metrics.iter().rfind(|row| row.epoch == epoch)?;
+        let stage = row.curriculum.iter().find(|c| c.name == "stage")?.value?;
+        Some((stage as usize, subgoals.len() + 1))
+    });
+    let caption = goals_caption(&config.scene.name, config.algo.name(), epoch, goals.alpha, stage);
     let (width, height) = GOALS_PICTURE_SIZE;
     let picture = draw_goals(&area, &sets, &caption, width, height);
     write_png_image(&dir.join(goals_picture_name(epoch)), &picture).map_err(render_error)?;
@@ -318,6 +320,16 @@ fn write_goal_pictures(trainer: &Trainer<FetchEnv>, run_dir: &Path) -> mamic_cor
     }
     frames.push(picture);
     write_gif_images(&run_dir.join(GOALS_GIF), &frames, GOALS_FRAME_MS).map_err(render_error)
+}
+
+/// The caption of an epoch's picture of the goals: scene, algo, epoch and alpha, and for
+/// a staged curriculum the stage learnt in the epoch (1-based) of how many.
+fn goals_caption(scene: &str, algo: &str, epoch: usize, alpha: f64, stage: Option<(usize, usize)>) -> String {
+    let mut caption = format!("{scene} {algo}  EPOCH {epoch}  ALPHA {alpha:.2}");
+    if let Some((stage, stages)) = stage {
+        caption.push_str(&format!("  STAGE {stage} OF {stages}"));
+    }
+    caption
 }
 
 /// Removes the temporary files of pictures that a killed run left (as `RunDir::reopen`
@@ -462,4 +474,21 @@ fn write_recording(out: &Path, frames: &[SceneSnapshot], config: &TrainConfig) -
     )?;
     println!("wrote {} ({} frames)", out.display(), frames.len());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::goals_caption;
+
+    #[test]
+    fn a_staged_runs_goal_picture_names_its_stage() {
+        assert_eq!(
+            goals_caption("receptor", "mamic", 7, 0.1, Some((2, 3))),
+            "receptor mamic  EPOCH 7  ALPHA 0.10  STAGE 2 OF 3"
+        );
+        assert_eq!(
+            goals_caption("push_hard", "micro-g", 3, 0.0, None),
+            "push_hard micro-g  EPOCH 3  ALPHA 0.00"
+        );
+    }
 }
