@@ -46,6 +46,12 @@ pub struct SweepArgs {
     /// Only this point (by name, as --dry-run lists them; repeatable).
     #[arg(long, value_name = "POINT")]
     only: Vec<String>,
+    /// Run the points as Ray Tune trials on a Ray cluster: `auto` (the cluster this node
+    /// belongs to), `HOST:PORT` (its head), or `local` (a Ray started for this sweep).
+    /// Runs the Python package's driver (`pip install mamic[ray]`; its Python is
+    /// `$MAMIC_PYTHON`, else `python3`), which runs each point with this binary.
+    #[arg(long, value_name = "ADDRESS", conflicts_with = "dry_run")]
+    ray: Option<String>,
 }
 
 /// A spec as written. Paths in it (the root, and any in config overrides) are relative to
@@ -492,11 +498,43 @@ pub fn sweep_verb(args: SweepArgs) -> Result<()> {
         .map(|(p, _)| p)
         .collect();
     let jobs = jobs_for(args.jobs, &spec, &to_run)?;
+    if let Some(address) = &args.ray {
+        return sweep_on_ray(&args.spec, address, args.jobs, &args.only);
+    }
     if args.dry_run {
         print_points(&spec, &points, &statuses, jobs, args.json);
         return Ok(());
     }
     run_points(&spec, &points, &statuses, jobs)
+}
+
+/// `--ray`: the Python driver (`mamic._sweep`) with this binary as every trial's
+/// `mamic`; the spec has been read and checked here first, so a bad one is refused the
+/// same way as locally.
+fn sweep_on_ray(spec: &Path, address: &str, jobs: Option<usize>, only: &[String]) -> Result<()> {
+    let python = std::env::var_os("MAMIC_PYTHON").unwrap_or_else(|| "python3".into());
+    let exe = std::env::current_exe().context("cannot find this binary's path for the trials")?;
+    let mut command = Command::new(&python);
+    command.args(["-m", "mamic._sweep"]).arg(spec).args(["--address", address]);
+    if let Some(jobs) = jobs {
+        command.args(["--jobs", &jobs.to_string()]);
+    }
+    for point in only {
+        command.args(["--only", point]);
+    }
+    let status = command.env("MAMIC_BIN", &exe).status().map_err(|e| {
+        anyhow!(
+            "--ray: cannot start {} ({e}): set MAMIC_PYTHON to a Python that has `pip install mamic[ray]`",
+            python.to_string_lossy()
+        )
+    })?;
+    if !status.success() {
+        bail!(
+            "--ray {address}: the Ray driver ({} -m mamic._sweep) failed ({status}); its message is above",
+            python.to_string_lossy()
+        );
+    }
+    Ok(())
 }
 
 fn print_points(spec: &Spec, points: &[Point], statuses: &[Status], jobs: usize, json: bool) {
@@ -513,6 +551,7 @@ fn print_points(spec: &Spec, points: &[Point], statuses: &[Status], jobs: usize,
                     "algo": p.config.algo.name(),
                     "seed": p.config.run.seed,
                     "epochs": p.config.schedule.epochs,
+                    "torch_threads": p.config.run.torch_threads,
                     "status": s.name(),
                     "epochs_done": s.epochs_done(p.config.schedule.epochs),
                     "train_args": p.train_args,
