@@ -20,6 +20,7 @@ use std::time::Instant;
 mod bench;
 pub mod extract;
 mod live;
+pub mod report;
 pub mod sweep;
 mod train;
 
@@ -86,6 +87,10 @@ enum Command {
     /// its own `mamic train`, N at a time; finished points are skipped, interrupted ones
     /// resumed.
     Sweep(sweep::SweepArgs),
+    /// Regenerate the paper's figures, a results table and a table of the paper's claims
+    /// from runs' metrics.csv (run directories or committed CSVs) and the extraction's
+    /// tables: DIR/results.md and DIR/figures/*.svg.
+    Report(report::ReportArgs),
     /// Measure speed.
     Bench {
         #[command(subcommand)]
@@ -236,6 +241,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Train(args) => train::train(args),
         Command::Eval(args) => train::eval(args),
         Command::Sweep(args) => sweep::sweep_verb(args),
+        Command::Report(args) => report::report_verb(args),
     }
 }
 

@@ -32,8 +32,9 @@ pub struct SceneSection {
     pub air_goals: String,
 }
 
-/// The learner's algorithm: DDPG with one of the curricula (`crate::curriculum`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// The learner's algorithm: DDPG with one of the curricula (`crate::curriculum`). Ordered
+/// as declared (`ALL`): reports list methods in this order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Algo {
     /// DDPG + HER: behaviour goals are the task's, batches relabelled by `replay.strategy`.

@@ -88,18 +88,7 @@ pub fn learning_curve_svg(rows: &[MetricsRow], title: &str) -> String {
     let max_epoch = rows.iter().map(|r| r.epoch).max().unwrap_or(1).max(1) as f64;
     let x = |epoch: f64| left + plot_w * epoch / max_epoch;
     let y = |rate: f64| top + plot_h * (1.0 - rate.clamp(0.0, 1.0));
-    let mut s = String::new();
-    let _ = write!(
-        s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif" font-size="12">"#
-    );
-    let _ = write!(s, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
-    let _ = write!(
-        s,
-        r#"<text x="{}" y="22" text-anchor="middle" font-size="14">{}</text>"#,
-        w / 2.0,
-        xml_escape(title)
-    );
+    let mut s = svg_begin(w, h, title);
     for i in 0..=5 {
         let rate = i as f64 / 5.0;
         let _ = write!(
@@ -171,7 +160,26 @@ pub fn learning_curve_svg(rows: &[MetricsRow], title: &str) -> String {
     s
 }
 
-fn xml_escape(s: &str) -> String {
+/// The start of a standalone SVG of `w` x `h`: white, 12-point sans-serif, `title`
+/// centred at the top; the caller adds the rest and `</svg>`.
+pub fn svg_begin(w: f64, h: f64, title: &str) -> String {
+    let mut s = String::new();
+    let _ = write!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif" font-size="12">"#
+    );
+    let _ = write!(s, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
+    let _ = write!(
+        s,
+        r#"<text x="{}" y="22" text-anchor="middle" font-size="14">{}</text>"#,
+        w / 2.0,
+        xml_escape(title)
+    );
+    s
+}
+
+/// Text for SVG/XML: `&`, `<` and `>` escaped.
+pub fn xml_escape(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")

@@ -1,0 +1,296 @@
+//! The paper's claims, each judged by a stated rule on what the runs and the extraction
+//! measured here. A claim whose runs are missing is "not measured"; one judged on runs
+//! that stopped before their budget says "so far".
+use super::runs::Found;
+use super::summary::{share_text, Group, Spread, FAILED_BELOW, LEARNT};
+use mamic_core::Algo;
+use std::collections::BTreeMap;
+
+/// How close to 1000 demonstrations' error 200 must come to be "nearly as accurate"
+/// (issue 15's reading of the paper).
+const NEARLY_AS_ACCURATE: f64 = 1.2;
+/// The share of receptor demonstrations whose sub-goal must lie within 5 cm of the
+/// receptor (`MAMIC_SPEC.md`'s target for "a sub-goal at the receptor").
+const AT_THE_RECEPTOR: f64 = 0.9;
+/// The paper's "1000 demonstrations": an extraction's largest training set (all the
+/// demonstrations in which every sub-goal was found) counts from this many.
+const ABOUT_1000: usize = 900;
+/// DDPG alone "about 0": its best test success stays below this.
+const ABOUT_ZERO: f64 = 0.1;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Verdict {
+    Holds,
+    DoesNotHold,
+    NotMeasured,
+}
+
+#[derive(Clone, Debug)]
+pub struct Claim {
+    pub figure: &'static str,
+    /// The paper's claim, in our words.
+    pub claim: String,
+    /// The rule it is judged by.
+    pub rule: String,
+    pub measured: String,
+    pub verdict: Verdict,
+    /// Judged on runs that stopped before their budget.
+    pub partial: bool,
+}
+
+impl Claim {
+    pub fn verdict_text(&self) -> &'static str {
+        match (self.verdict, self.partial) {
+            (Verdict::NotMeasured, _) => "not measured",
+            (Verdict::Holds, false) => "**holds**",
+            (Verdict::DoesNotHold, false) => "**does not hold**",
+            (Verdict::Holds, true) => "holds so far",
+            (Verdict::DoesNotHold, true) => "does not hold so far",
+        }
+    }
+}
+
+type Tasks<'a> = BTreeMap<String, Vec<Group<'a>>>;
+
+fn group<'t, 'a>(tasks: &'t Tasks<'a>, task: &str, algo: Algo) -> Option<&'t Group<'a>> {
+    tasks.get(task)?.iter().find(|g| g.algo == algo)
+}
+
+/// `micro-g: final 0.03 ± 0.02, best 0.14 ± 0.01 (2 seeds, 29 of 50 epochs)`.
+fn measured(g: &Group) -> String {
+    format!(
+        "{}: final {}, best {} ({} seed{}, {} epochs)",
+        g.algo.name(),
+        share_text(Spread::of(&g.last())),
+        share_text(Spread::of(&g.best())),
+        g.seeds(),
+        if g.seeds() == 1 { "" } else { "s" },
+        g.epochs_text()
+    )
+}
+
+fn verdict(holds: bool) -> Verdict {
+    if holds {
+        Verdict::Holds
+    } else {
+        Verdict::DoesNotHold
+    }
+}
+
+fn not_measured(figure: &'static str, claim: String, rule: String) -> Claim {
+    Claim {
+        figure,
+        claim,
+        rule,
+        measured: "no runs".into(),
+        verdict: Verdict::NotMeasured,
+        partial: false,
+    }
+}
+
+/// "`algo` fails `task`": every seed ends below [`FAILED_BELOW`].
+fn fails(figure: &'static str, tasks: &Tasks, task: &str, algo: Algo) -> Claim {
+    let claim = format!("{} fails {task}", algo.name());
+    let rule = format!("every seed's final success < {FAILED_BELOW}");
+    let Some(g) = group(tasks, task, algo) else {
+        return not_measured(figure, claim, rule);
+    };
+    Claim {
+        figure,
+        claim,
+        rule,
+        measured: measured(g),
+        verdict: verdict(g.failed_share() == 1.0),
+        partial: g.any_partial(),
+    }
+}
+
+/// "`algo` learns `task`": every seed reaches [`LEARNT`].
+fn learns(figure: &'static str, tasks: &Tasks, task: &str, algos: &[Algo], word: &str) -> Claim {
+    let names: Vec<&str> = algos.iter().map(|a| a.name()).collect();
+    let claim = format!("{} {word} {task}", names.join(" and "));
+    let rule = format!("every seed reaches test success {LEARNT}");
+    let found: Option<Vec<&Group>> = algos.iter().map(|&a| group(tasks, task, a)).collect();
+    let Some(found) = found else {
+        return not_measured(figure, claim, rule);
+    };
+    Claim {
+        figure,
+        claim,
+        rule,
+        measured: found.iter().map(|g| measured(g)).collect::<Vec<_>>().join("; "),
+        verdict: verdict(found.iter().all(|g| g.all_learnt())),
+        partial: found.iter().any(|g| g.any_partial()),
+    }
+}
+
+/// `her: first at 0.5 in epoch 12.5 (2 of 3 seeds)`.
+fn first_learnt_text(g: &Group) -> String {
+    let reached = g.first_learnt().iter().filter(|e| e.is_some()).count();
+    match g.first_learnt_mean() {
+        Some(mean) => format!(
+            "{}: {LEARNT} first at epoch {mean:.1} ({reached} of {} seeds)",
+            g.algo.name(),
+            g.seeds()
+        ),
+        None => format!("{}: never at {LEARNT} ({} seeds)", g.algo.name(), g.seeds()),
+    }
+}
+
+/// Fig. 6: MaMiC learns `task` sooner than HER.
+fn faster(tasks: &Tasks, task: &str) -> Claim {
+    let claim = format!("mamic learns {task} faster than her");
+    let rule = format!(
+        "every mamic seed reaches {LEARNT}, and sooner on average than her's (a her seed that never does counts as later)"
+    );
+    let (Some(her), Some(mamic)) = (group(tasks, task, Algo::Her), group(tasks, task, Algo::Mamic)) else {
+        return not_measured("Fig. 6", claim, rule);
+    };
+    let holds = mamic.all_learnt()
+        && match (her.all_learnt(), her.first_learnt_mean(), mamic.first_learnt_mean()) {
+            (true, Some(h), Some(m)) => m < h,
+            _ => true,
+        };
+    Claim {
+        figure: "Fig. 6",
+        claim,
+        rule,
+        measured: format!("{}; {}", first_learnt_text(mamic), first_learnt_text(her)),
+        verdict: verdict(holds),
+        partial: her.any_partial() || mamic.any_partial(),
+    }
+}
+
+/// Fig. 6: HER's final success varies across seeds much more than MaMiC's.
+fn steadier(tasks: &Tasks, task: &str) -> Claim {
+    let claim = format!("her varies across seeds on {task} much more than mamic");
+    let rule = "the spread (sd) of the final success over >= 2 seeds: mamic's below her's".to_string();
+    let pair = (group(tasks, task, Algo::Her), group(tasks, task, Algo::Mamic));
+    let (Some(her), Some(mamic)) = pair else {
+        return not_measured("Fig. 6", claim, rule);
+    };
+    let (Some(h), Some(m)) = (
+        Spread::of(&her.last()).and_then(|s| s.sd),
+        Spread::of(&mamic.last()).and_then(|s| s.sd),
+    ) else {
+        return Claim {
+            measured: "fewer than 2 seeds".into(),
+            ..not_measured("Fig. 6", claim, rule)
+        };
+    };
+    Claim {
+        figure: "Fig. 6",
+        claim,
+        rule,
+        measured: format!("sd of final success: mamic {m:.2}, her {h:.2}"),
+        verdict: verdict(m < h),
+        partial: her.any_partial() || mamic.any_partial(),
+    }
+}
+
+/// Fig. 3: DDPG alone stays about 0 on every hard task it was run on.
+fn ddpg_about_zero(tasks: &Tasks, hard: &[&str]) -> Claim {
+    let claim = "ddpg alone stays at about 0 on the hard tasks".to_string();
+    let rule = format!("every ddpg run's best success < {ABOUT_ZERO}");
+    let found: Vec<&Group> = hard.iter().filter_map(|t| group(tasks, t, Algo::Ddpg)).collect();
+    if found.is_empty() {
+        return not_measured("Fig. 3", claim, rule);
+    }
+    Claim {
+        figure: "Fig. 3",
+        claim,
+        rule,
+        measured: found
+            .iter()
+            .map(|g| format!("{} {}", g.task, measured(g)))
+            .collect::<Vec<_>>()
+            .join("; "),
+        verdict: verdict(found.iter().all(|g| g.best().iter().all(|&b| b < ABOUT_ZERO))),
+        partial: found.iter().any(|g| g.any_partial()),
+    }
+}
+
+fn extraction_claims(found: &Found) -> Vec<Claim> {
+    let mut claims = Vec::new();
+    let rule = format!(
+        "F's held-out error trained on 200 demonstrations <= {NEARLY_AS_ACCURATE}x that on all (>= {ABOUT_1000}; scenes with both)"
+    );
+    let claim = "about 200 demonstrations give an F nearly as accurate as 1000".to_string();
+    // (scene, error with 200, error with all, how many "all" is).
+    let measured: Vec<(String, f64, f64, usize)> = found
+        .extraction
+        .iter()
+        .filter_map(|table| {
+            let (_, at_200) = table.mean_error.iter().find(|(n, _)| *n == 200)?;
+            let (all, at_all) = table.mean_error.iter().max_by_key(|(n, _)| *n)?;
+            (*all >= ABOUT_1000).then(|| (table.scene.clone(), *at_200, *at_all, *all))
+        })
+        .collect();
+    if measured.is_empty() {
+        claims.push(not_measured("Fig. 4", claim, rule));
+    } else {
+        claims.push(Claim {
+            figure: "Fig. 4",
+            claim,
+            rule,
+            measured: measured
+                .iter()
+                .map(|(s, a, b, n)| format!("{s} {:.2} / {:.2} cm ({n}) = {:.2}x", 100.0 * a, 100.0 * b, a / b))
+                .collect::<Vec<_>>()
+                .join("; "),
+            verdict: verdict(measured.iter().all(|(_, a, b, _)| a / b <= NEARLY_AS_ACCURATE)),
+            partial: false,
+        });
+    }
+    let claim = "the receptor task's sub-goal is found at the receptor".to_string();
+    let rule = format!("a sub-goal within 5 cm of the receptor in >= {:.0} % of demonstrations", 100.0 * AT_THE_RECEPTOR);
+    claims.push(match &found.receptor_share {
+        None => not_measured("Fig. 4", claim, rule),
+        Some(r) => Claim {
+            figure: "Fig. 4",
+            claim,
+            rule,
+            measured: format!("{:.1} % of demonstrations", 100.0 * r.share),
+            verdict: verdict(r.share >= AT_THE_RECEPTOR),
+            partial: false,
+        },
+    });
+    claims
+}
+
+/// Every claim, in the paper's order of figures.
+pub fn claims(found: &Found, tasks: &Tasks) -> Vec<Claim> {
+    let hard = ["push_hard", "slide_hard", "pick_and_place-air"];
+    let mut claims = Vec::new();
+    for task in hard {
+        claims.push(fails("Fig. 3", tasks, task, Algo::Her));
+        claims.push(learns("Fig. 3", tasks, task, &[Algo::MicroG], "learns"));
+    }
+    claims.push(ddpg_about_zero(tasks, &hard));
+    claims.extend(extraction_claims(found));
+    claims.push(fails("Fig. 5", tasks, "receptor", Algo::Her));
+    claims.push(fails("Fig. 5", tasks, "receptor", Algo::MicroG));
+    claims.push(learns("Fig. 5", tasks, "receptor", &[Algo::Mamic], "solves"));
+    for task in ["push_far", "slide_far"] {
+        claims.push(learns("Fig. 6", tasks, task, &[Algo::Her, Algo::Mamic], "both learn"));
+        claims.push(faster(tasks, task));
+        claims.push(steadier(tasks, task));
+    }
+    claims
+}
+
+/// The claims table (markdown).
+pub fn claims_table(claims: &[Claim]) -> String {
+    let mut s = String::from("| figure | the paper says | judged by | measured here | verdict |\n|---|---|---|---|---|\n");
+    for c in claims {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} |\n",
+            c.figure,
+            c.claim,
+            c.rule,
+            c.measured,
+            c.verdict_text()
+        ));
+    }
+    s
+}

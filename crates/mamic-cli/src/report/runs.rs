@@ -1,0 +1,414 @@
+//! Finding the runs a report is made of, and reading them.
+//!
+//! A run is found either as a run directory (a folder holding `metrics.csv`, as
+//! `mamic train` and `mamic sweep` write them) or as a CSV file (a run's metrics.csv
+//! committed under another name, as in `benchmarks/results/`). Either way its name says
+//! what it is: `<scene>-<algo>[-<variant>]-seed<S>`, the name `mamic sweep` gives its
+//! points (the variant is the point's override set, e.g. `air`). A run's config, where
+//! there is one (`config.toml` in a run directory, `<name>.toml` beside a CSV), gives its
+//! epoch budget and must agree with its name.
+//!
+//! Beside runs, the sub-goal extraction's tables (`<scene>-f_error.csv`,
+//! `<scene>-subgoal_stats.csv`, as `mamic extract` writes them and
+//! `benchmarks/results/extraction/` holds them) feed the claims about Fig. 4.
+use anyhow::{anyhow, bail, Context, Result};
+use mamic_core::run::{CONFIG_FILE, METRICS_FILE};
+use mamic_core::Algo;
+use mamic_sim::SceneKind;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// What a run is: the grouping key of the report and a seed.
+#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub struct RunName {
+    pub scene: String,
+    /// The override set of the sweep point, e.g. `air`; None for the scene's own task.
+    pub variant: Option<String>,
+    pub algo: Algo,
+    pub seed: u64,
+}
+
+impl RunName {
+    /// Reads `<scene>-<algo>[-<variant>]-seed<S>`; None for any other name. Scene names
+    /// hold no `-`, and the algo is the longest algo name that the rest starts with
+    /// (`micro-g-air` is micro-g with variant `air`).
+    pub fn parse(name: &str) -> Option<RunName> {
+        let (rest, seed) = name.rsplit_once("-seed")?;
+        if seed.is_empty() || !seed.bytes().all(|b| b.is_ascii_digit()) {
+            return None;
+        }
+        let seed = seed.parse().ok()?;
+        let (scene, rest) = rest.split_once('-')?;
+        SceneKind::from_name(scene).ok()?;
+        let (algo, variant) = Algo::ALL
+            .iter()
+            .filter_map(|&algo| {
+                let tail = rest.strip_prefix(algo.name())?;
+                match tail.strip_prefix('-') {
+                    None if tail.is_empty() => Some((algo, None)),
+                    Some(variant) if !variant.is_empty() => {
+                        Some((algo, Some(variant.to_string())))
+                    }
+                    _ => None,
+                }
+            })
+            .max_by_key(|(algo, _)| algo.name().len())?;
+        Some(RunName {
+            scene: scene.to_string(),
+            variant,
+            algo,
+            seed,
+        })
+    }
+
+    /// The task: the scene, with the variant if there is one (`pick_and_place-air`).
+    pub fn task(&self) -> String {
+        match &self.variant {
+            Some(v) => format!("{}-{v}", self.scene),
+            None => self.scene.clone(),
+        }
+    }
+}
+
+/// One epoch of a run, the columns a report uses.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EpochRow {
+    pub epoch: usize,
+    pub test_success: f64,
+    pub wall_seconds: f64,
+}
+
+/// A run as read.
+#[derive(Clone, Debug)]
+pub struct Run {
+    pub name: RunName,
+    /// Where its metrics were read from.
+    pub source: PathBuf,
+    pub rows: Vec<EpochRow>,
+    /// `schedule.epochs` of its config, where it has one.
+    pub budget: Option<usize>,
+}
+
+impl Run {
+    pub fn epochs(&self) -> usize {
+        self.rows.last().map_or(0, |r| r.epoch)
+    }
+
+    /// Stopped before its budget (unknown budgets count as finished).
+    pub fn is_partial(&self) -> bool {
+        self.budget.is_some_and(|b| self.epochs() < b)
+    }
+}
+
+/// F's held-out error (m) against the number of training demonstrations, of one scene.
+#[derive(Clone, Debug)]
+pub struct ExtractionError {
+    pub scene: String,
+    pub source: PathBuf,
+    /// (training demonstrations, mean held-out error in m), in the file's order.
+    pub mean_error: Vec<(usize, f64)>,
+}
+
+/// Receptor's sub-goal statistics: the share of demonstrations whose sub-goal lies
+/// within 5 cm of the receptor.
+#[derive(Clone, Debug)]
+pub struct ReceptorShare {
+    pub source: PathBuf,
+    pub share: f64,
+}
+
+/// Everything found under a report's inputs.
+#[derive(Debug, Default)]
+pub struct Found {
+    /// Sorted by name.
+    pub runs: Vec<Run>,
+    /// Sorted by scene.
+    pub extraction: Vec<ExtractionError>,
+    pub receptor_share: Option<ReceptorShare>,
+    /// CSV files and folders that are neither (with the reason), for the user to see.
+    pub ignored: Vec<(PathBuf, String)>,
+}
+
+/// Walks every input (a run directory, a folder of runs or CSVs, or one CSV file) in
+/// name order, and reads what it finds. Two runs of the same name are refused.
+pub fn find(inputs: &[PathBuf]) -> Result<Found> {
+    let mut found = Found::default();
+    let mut by_name: BTreeMap<RunName, Run> = BTreeMap::new();
+    let mut extraction = BTreeMap::new();
+    for input in inputs {
+        if !input.exists() {
+            bail!("{}: no such file or folder", input.display());
+        }
+        walk(input, &mut |path| {
+            visit(path, &mut by_name, &mut extraction, &mut found)
+        })?;
+    }
+    found.runs = by_name.into_values().collect();
+    found.extraction = extraction.into_values().collect();
+    Ok(found)
+}
+
+/// Calls `each` with every run directory and every file under `path` (itself included),
+/// in name order, without entering run directories.
+fn walk(path: &Path, each: &mut dyn FnMut(&Path) -> Result<()>) -> Result<()> {
+    if path.is_dir() && !path.join(METRICS_FILE).is_file() {
+        let mut entries = std::fs::read_dir(path)
+            .with_context(|| format!("{}: cannot list", path.display()))?
+            .map(|e| e.map(|e| e.path()))
+            .collect::<std::io::Result<Vec<_>>>()
+            .with_context(|| format!("{}: cannot list", path.display()))?;
+        entries.sort();
+        for entry in entries {
+            walk(&entry, each)?;
+        }
+        Ok(())
+    } else {
+        each(path)
+    }
+}
+
+fn visit(
+    path: &Path,
+    runs: &mut BTreeMap<RunName, Run>,
+    extraction: &mut BTreeMap<String, ExtractionError>,
+    found: &mut Found,
+) -> Result<()> {
+    let file_name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
+    let (metrics, config, name) = if path.is_dir() {
+        (path.join(METRICS_FILE), path.join(CONFIG_FILE), file_name)
+    } else if let Some(stem) = file_name.strip_suffix(".csv") {
+        if let Some(scene) = stem.strip_suffix("-f_error") {
+            let table = read_f_error(path, scene)?;
+            extraction.insert(scene.to_string(), table);
+            return Ok(());
+        }
+        if stem == "receptor-subgoal_stats" {
+            found.receptor_share = Some(read_receptor_share(path)?);
+            return Ok(());
+        }
+        if stem.ends_with("-subgoal_stats") {
+            return Ok(());
+        }
+        (path.to_path_buf(), path.with_extension("toml"), stem)
+    } else {
+        // Configs beside CSVs, pictures, logs: read with their run or not at all.
+        return Ok(());
+    };
+    let Some(run_name) = RunName::parse(name) else {
+        found.ignored.push((
+            path.to_path_buf(),
+            "its name is not <scene>-<algo>[-<variant>]-seed<S>".into(),
+        ));
+        return Ok(());
+    };
+    let rows = read_metrics(&metrics)?;
+    let budget = if config.is_file() {
+        Some(read_budget(&config, &run_name)?)
+    } else {
+        None
+    };
+    let run = Run {
+        name: run_name.clone(),
+        source: metrics,
+        rows,
+        budget,
+    };
+    if let Some(other) = runs.get(&run_name) {
+        bail!(
+            "two runs named {name}: {} and {}; give the report one of them",
+            other.source.display(),
+            run.source.display()
+        );
+    }
+    runs.insert(run_name, run);
+    Ok(())
+}
+
+/// A CSV with a header line: the column index of each wanted name, and the data lines
+/// (with their line numbers) split into fields.
+struct Csv {
+    columns: Vec<usize>,
+    lines: Vec<(usize, Vec<String>)>,
+}
+
+fn read_csv(path: &Path, wanted: &[&str]) -> Result<Csv> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+    let (_, header) = lines
+        .next()
+        .ok_or_else(|| anyhow!("{}: empty, no header line", path.display()))?;
+    let header: Vec<&str> = header.split(',').map(str::trim).collect();
+    let columns = wanted
+        .iter()
+        .map(|w| {
+            header.iter().position(|h| h == w).ok_or_else(|| {
+                anyhow!("{}: line 1: no column `{w}` in the header", path.display())
+            })
+        })
+        .collect::<Result<_>>()?;
+    let lines = lines
+        .map(|(i, l)| (i + 1, l.split(',').map(|f| f.trim().to_string()).collect()))
+        .collect();
+    Ok(Csv { columns, lines })
+}
+
+impl Csv {
+    /// Field `k` of the wanted columns on a line, parsed.
+    fn field<T: std::str::FromStr>(
+        &self,
+        path: &Path,
+        line: &(usize, Vec<String>),
+        k: usize,
+        name: &str,
+    ) -> Result<T> {
+        let text = line.1.get(self.columns[k]).ok_or_else(|| {
+            anyhow!("{}: line {}: no `{name}` field (too few fields)", path.display(), line.0)
+        })?;
+        text.parse().map_err(|_| {
+            anyhow!("{}: line {}: `{name}` is {text:?}, not a number", path.display(), line.0)
+        })
+    }
+}
+
+/// A run's metrics: epochs counted 1, 2, 3, ... in order, success in [0, 1].
+pub fn read_metrics(path: &Path) -> Result<Vec<EpochRow>> {
+    let names = ["epoch", "test_success", "wall_seconds"];
+    let csv = read_csv(path, &names)?;
+    let mut rows = Vec::with_capacity(csv.lines.len());
+    for line in &csv.lines {
+        let row = EpochRow {
+            epoch: csv.field(path, line, 0, names[0])?,
+            test_success: csv.field(path, line, 1, names[1])?,
+            wall_seconds: csv.field(path, line, 2, names[2])?,
+        };
+        if row.epoch != rows.len() + 1 {
+            bail!(
+                "{}: line {}: epoch {} where epoch {} was due",
+                path.display(),
+                line.0,
+                row.epoch,
+                rows.len() + 1
+            );
+        }
+        if !(0.0..=1.0).contains(&row.test_success) {
+            bail!(
+                "{}: line {}: test_success {} is not a share in [0, 1]",
+                path.display(),
+                line.0,
+                row.test_success
+            );
+        }
+        rows.push(row);
+    }
+    if rows.is_empty() {
+        bail!("{}: no epochs", path.display());
+    }
+    Ok(rows)
+}
+
+/// `schedule.epochs` of a run's config, after checking that the config is the run's
+/// (its scene, algo and seed are those of the name).
+fn read_budget(path: &Path, name: &RunName) -> Result<usize> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let table: toml::Table =
+        toml::from_str(&text).with_context(|| format!("{}: not a TOML config", path.display()))?;
+    let get = |section: &str, field: &str| {
+        table
+            .get(section)
+            .and_then(|s| if field.is_empty() { Some(s) } else { s.get(field) })
+            .ok_or_else(|| {
+                let at = if field.is_empty() { section.to_string() } else { format!("{section}.{field}") };
+                anyhow!("{}: no `{at}`", path.display())
+            })
+    };
+    let mismatch = |field: &str, there: String, named: String| {
+        anyhow!(
+            "{}: `{field}` is {there}, but the run is named for {named}",
+            path.display()
+        )
+    };
+    let scene = get("scene", "name")?.as_str().unwrap_or_default();
+    if scene != name.scene {
+        return Err(mismatch("scene.name", format!("{scene:?}"), format!("{:?}", name.scene)));
+    }
+    let algo = get("algo", "")?.as_str().unwrap_or_default();
+    if algo != name.algo.name() {
+        return Err(mismatch("algo", format!("{algo:?}"), format!("{:?}", name.algo.name())));
+    }
+    let seed = get("run", "seed")?.as_integer();
+    if seed != Some(name.seed as i64) {
+        return Err(mismatch("run.seed", format!("{seed:?}"), format!("seed {}", name.seed)));
+    }
+    let epochs = get("schedule", "epochs")?
+        .as_integer()
+        .filter(|&e| e > 0)
+        .ok_or_else(|| anyhow!("{}: `schedule.epochs` is not a positive integer", path.display()))?;
+    Ok(epochs as usize)
+}
+
+fn read_f_error(path: &Path, scene: &str) -> Result<ExtractionError> {
+    let names = ["train_demos", "mean_error_m"];
+    let csv = read_csv(path, &names)?;
+    let mean_error = csv
+        .lines
+        .iter()
+        .map(|line| Ok((csv.field(path, line, 0, names[0])?, csv.field(path, line, 1, names[1])?)))
+        .collect::<Result<Vec<_>>>()?;
+    Ok(ExtractionError {
+        scene: scene.to_string(),
+        source: path.to_path_buf(),
+        mean_error,
+    })
+}
+
+/// The `any` line's `receptor_5cm_share` (a sub-goal of the demonstration within 5 cm
+/// of the receptor).
+fn read_receptor_share(path: &Path) -> Result<ReceptorShare> {
+    let names = ["subgoal", "receptor_5cm_share"];
+    let csv = read_csv(path, &names)?;
+    let line = csv
+        .lines
+        .iter()
+        .find(|l| l.1.get(csv.columns[0]).is_some_and(|s| s == "any"))
+        .ok_or_else(|| anyhow!("{}: no line for subgoal `any`", path.display()))?;
+    Ok(ReceptorShare {
+        source: path.to_path_buf(),
+        share: csv.field(path, line, 1, names[1])?,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn point_names_read_back_to_scene_algo_variant_and_seed() {
+        let name = RunName::parse("pick_and_place-micro-g-air-seed12").unwrap();
+        assert_eq!(name.scene, "pick_and_place");
+        assert_eq!(name.algo, Algo::MicroG);
+        assert_eq!(name.variant.as_deref(), Some("air"));
+        assert_eq!(name.seed, 12);
+        assert_eq!(name.task(), "pick_and_place-air");
+        let name = RunName::parse("receptor-mamic-seed0").unwrap();
+        assert_eq!((name.algo, name.variant, name.seed), (Algo::Mamic, None, 0));
+        let name = RunName::parse("push_hard-micro-sg-seed3").unwrap();
+        assert_eq!((name.algo, name.variant), (Algo::MicroSg, None));
+    }
+
+    #[test]
+    fn other_names_are_not_runs() {
+        for name in [
+            "push-her-seed",
+            "push-her-seed0-hostB",
+            "push-her",
+            "nowhere-her-seed0",
+            "push-sac-seed0",
+            "push-her--seed0",
+            "push-microg-seed0",
+        ] {
+            assert_eq!(RunName::parse(name), None, "{name}");
+        }
+    }
+}

@@ -1,0 +1,325 @@
+//! `mamic report` on a fixture of small runs: the table's values against the same
+//! statistics computed here from the fixture's numbers, the claims' verdicts, pictures
+//! that parse as XML with a curve per method and seed, refusals of bad input, and the
+//! committed docs/results.md being this command's output on the committed CSVs.
+mod common;
+use common::{mamic, ok, refused, scratch};
+use std::path::{Path, PathBuf};
+
+/// metrics.csv with the learner's header (a curriculum column too) for these successes,
+/// epoch seconds `seconds` each.
+fn metrics_csv(success: &[f64], seconds: f64) -> String {
+    let mut s = String::from(
+        "epoch,env_steps,updates,test_success,train_success,mean_q,actor_loss,critic_loss,epoch_seconds,wall_seconds,alpha\n",
+    );
+    for (i, v) in success.iter().enumerate() {
+        s.push_str(&format!(
+            "{},{},{},{v},0.5,-1.5,0.3,0.01,{seconds:.3},{:.3},nan\n",
+            i + 1,
+            4000 * (i + 1),
+            200 * (i + 1),
+            seconds * (i + 1) as f64
+        ));
+    }
+    s
+}
+
+fn config_toml(scene: &str, algo: &str, seed: u64, epochs: usize) -> String {
+    format!("algo = \"{algo}\"\n\n[scene]\nname = \"{scene}\"\nair_goals = \"half\"\n\n[schedule]\nepochs = {epochs}\n\n[run]\nseed = {seed}\n")
+}
+
+/// A run directory as `mamic train` leaves one (the files a report reads).
+fn run_dir(root: &Path, name: &str, success: &[f64], budget: usize) {
+    let dir = root.join(name);
+    std::fs::create_dir_all(&dir).unwrap();
+    let parts: Vec<&str> = name.split('-').collect();
+    let seed = parts.last().unwrap().trim_start_matches("seed").parse().unwrap();
+    std::fs::write(dir.join("metrics.csv"), metrics_csv(success, 60.0)).unwrap();
+    std::fs::write(dir.join("config.toml"), config_toml(parts[0], parts[1], seed, budget)).unwrap();
+    std::fs::write(dir.join("learning_curve.svg"), "<svg/>").unwrap();
+}
+
+const RECEPTOR_HER: [[f64; 5]; 2] = [[0.0, 0.05, 0.1, 0.15, 0.1], [0.0, 0.0, 0.05, 0.05, 0.0]];
+const RECEPTOR_MAMIC: [f64; 4] = [0.0, 0.1, 0.3, 0.45];
+const PUSH_FAR_HER: [[f64; 6]; 2] = [[0.1, 0.3, 0.6, 0.7, 0.5, 0.8], [0.0, 0.1, 0.2, 0.3, 0.4, 0.55]];
+const PUSH_FAR_MAMIC: [[f64; 6]; 2] = [[0.2, 0.5, 0.7, 0.8, 0.9, 0.9], [0.3, 0.6, 0.8, 0.9, 0.85, 0.95]];
+
+/// The fixture: run directories of receptor (one partial), CSVs of push_far and of
+/// pick-and-place with air goals, extraction tables, and a CSV whose name is no run's.
+fn fixture(root: &Path) -> (PathBuf, PathBuf, PathBuf) {
+    let runs = root.join("runs");
+    for (seed, s) in RECEPTOR_HER.iter().enumerate() {
+        run_dir(&runs, &format!("receptor-her-seed{seed}"), s, 5);
+    }
+    run_dir(&runs, "receptor-mamic-seed0", &RECEPTOR_MAMIC, 8);
+    let csvs = root.join("csvs");
+    std::fs::create_dir_all(&csvs).unwrap();
+    for (seed, (her, mamic)) in PUSH_FAR_HER.iter().zip(&PUSH_FAR_MAMIC).enumerate() {
+        std::fs::write(csvs.join(format!("push_far-her-seed{seed}.csv")), metrics_csv(her, 30.0)).unwrap();
+        std::fs::write(csvs.join(format!("push_far-mamic-seed{seed}.csv")), metrics_csv(mamic, 90.0)).unwrap();
+    }
+    std::fs::write(csvs.join("pick_and_place-micro-g-air-seed0.csv"), metrics_csv(&[0.1, 0.6], 30.0)).unwrap();
+    std::fs::write(csvs.join("push-her-seed0-hostB.csv"), metrics_csv(&[0.1], 30.0)).unwrap();
+    let extraction = root.join("extraction");
+    std::fs::create_dir_all(&extraction).unwrap();
+    std::fs::write(
+        extraction.join("push-f_error.csv"),
+        "train_demos,held_out_demos,mean_error_m\n50,200,0.05\n200,200,0.0230\n1000,200,0.0200\n",
+    )
+    .unwrap();
+    std::fs::write(
+        extraction.join("receptor-subgoal_stats.csv"),
+        "subgoal,f_space,found_share,receptor_5cm_share\n1,gripper,1.0,0.0\n2,object,1.0,0.93\nany,,1.0,0.93\n",
+    )
+    .unwrap();
+    (runs, csvs, extraction)
+}
+
+/// The cells of the table line that starts with `| task | method |`.
+fn row(page: &str, task: &str, method: &str) -> Vec<String> {
+    let start = format!("| {task} | {method} |");
+    let line = page
+        .lines()
+        .find(|l| l.starts_with(&start))
+        .unwrap_or_else(|| panic!("no line for {task} {method} in\n{page}"));
+    line.trim_matches('|').split('|').map(|c| c.trim().to_string()).collect()
+}
+
+fn claim<'a>(page: &'a str, text: &str) -> &'a str {
+    let line = page
+        .lines()
+        .find(|l| l.contains(&format!("| {text} |")))
+        .unwrap_or_else(|| panic!("no claim {text:?} in\n{page}"));
+    line.trim_end_matches('|').rsplit('|').next().unwrap().trim()
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+fn sd(v: &[f64]) -> f64 {
+    let m = mean(v);
+    (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
+}
+
+fn first_at_half(v: &[f64]) -> Option<usize> {
+    v.iter().position(|&x| x >= 0.5).map(|i| i + 1)
+}
+
+/// Every element of an SVG, in order, as (name, attributes); panics if it is not
+/// well-formed XML.
+fn svg_elements(path: &Path) -> Vec<(String, Vec<(String, String)>)> {
+    use quick_xml::events::Event;
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut reader = quick_xml::Reader::from_str(&text);
+    let mut elements = Vec::new();
+    loop {
+        match reader.read_event().unwrap_or_else(|e| panic!("{}: not XML: {e}", path.display())) {
+            Event::Start(e) | Event::Empty(e) => {
+                let name = String::from_utf8(e.name().as_ref().to_vec()).unwrap();
+                let attributes = e
+                    .attributes()
+                    .map(|a| {
+                        let a = a.unwrap();
+                        (
+                            String::from_utf8(a.key.as_ref().to_vec()).unwrap(),
+                            a.unescape_value().unwrap().into_owned(),
+                        )
+                    })
+                    .collect();
+                elements.push((name, attributes));
+            }
+            Event::Eof => break,
+            _ => {}
+        }
+    }
+    assert!(elements.first().is_some_and(|(n, _)| n == "svg"), "{}: not an svg", path.display());
+    elements
+}
+
+fn with(elements: &[(String, Vec<(String, String)>)], name: &str, attribute: (&str, &str)) -> usize {
+    elements
+        .iter()
+        .filter(|(n, attrs)| n == name && attrs.iter().any(|(k, v)| k == attribute.0 && v == attribute.1))
+        .count()
+}
+
+#[test]
+fn the_report_of_a_fixture_has_the_values_computed_from_its_numbers() {
+    let root = scratch("mamic-report", "fixture");
+    let (runs, csvs, extraction) = fixture(&root);
+    let out = root.join("out");
+    let text = ok(&mamic(&[
+        "report",
+        runs.to_str().unwrap(),
+        csvs.to_str().unwrap(),
+        extraction.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ]));
+    assert!(text.contains("8 runs"), "{text}");
+    assert!(text.contains("push-her-seed0-hostB.csv"), "the unread file is named: {text}");
+    let page = std::fs::read_to_string(out.join("results.md")).unwrap();
+
+    // receptor, her: 2 seeds, 5 epochs, never at 0.5, every seed failed.
+    let her: Vec<&[f64]> = RECEPTOR_HER.iter().map(|s| &s[..]).collect();
+    let best: Vec<f64> = her.iter().map(|s| s.iter().copied().fold(0.0, f64::max)).collect();
+    let last: Vec<f64> = her.iter().map(|s| *s.last().unwrap()).collect();
+    let cells = row(&page, "receptor", "her");
+    assert_eq!(cells[2], "2");
+    assert_eq!(cells[3], "5");
+    assert_eq!(cells[4], "never (0 of 2)");
+    assert_eq!(cells[5], format!("{:.2} ± {:.2}", mean(&best), sd(&best)));
+    assert_eq!(cells[6], format!("{:.2} ± {:.2}", mean(&last), sd(&last)));
+    assert_eq!(cells[7], "100 %");
+    assert_eq!(cells[8], "5 min", "5 epochs of 60 s");
+
+    // receptor, mamic: one seed stopped at 4 of its 8 epochs.
+    let cells = row(&page, "receptor", "mamic");
+    assert_eq!(cells[3], "4 of 8");
+    assert_eq!(cells[5], format!("{:.2}", 0.45));
+    assert_eq!(cells[7], "0 %");
+
+    // push_far, both methods, from CSVs without configs.
+    for (method, seeds, seconds) in [("her", &PUSH_FAR_HER, 30.0), ("mamic", &PUSH_FAR_MAMIC, 90.0)] {
+        let firsts: Vec<f64> = seeds.iter().map(|s| first_at_half(s).unwrap() as f64).collect();
+        let last: Vec<f64> = seeds.iter().map(|s| *s.last().unwrap()).collect();
+        let failed = last.iter().filter(|&&v| v < 0.2).count() as f64 / 2.0;
+        let cells = row(&page, "push_far", method);
+        assert_eq!(cells[3], "6");
+        assert_eq!(cells[4], format!("{:.1} (2 of 2)", mean(&firsts)));
+        assert_eq!(cells[6], format!("{:.2} ± {:.2}", mean(&last), sd(&last)));
+        assert_eq!(cells[7], format!("{:.0} %", 100.0 * failed));
+        assert_eq!(cells[8], format!("{} min", (6.0 * seconds / 60.0_f64).round()));
+    }
+    // The variant is its own task.
+    assert_eq!(row(&page, "pick_and_place-air", "micro-g")[4], "2.0 (1 of 1)");
+
+    // The claims, by their rules.
+    assert_eq!(claim(&page, "her fails receptor"), "**holds**");
+    assert_eq!(claim(&page, "mamic solves receptor"), "does not hold so far");
+    assert_eq!(claim(&page, "micro-g fails receptor"), "not measured");
+    assert_eq!(claim(&page, "her and mamic both learn push_far"), "**holds**");
+    // mamic's mean first epoch (2.0) is before her's (3 and 6: 4.5).
+    assert_eq!(claim(&page, "mamic learns push_far faster than her"), "**holds**");
+    let (h, m): (Vec<f64>, Vec<f64>) =
+        PUSH_FAR_HER.iter().zip(&PUSH_FAR_MAMIC).map(|(h, m)| (h[5], m[5])).unzip();
+    let steadier = if sd(&m) < sd(&h) { "**holds**" } else { "**does not hold**" };
+    assert_eq!(claim(&page, "her varies across seeds on push_far much more than mamic"), steadier);
+    assert_eq!(claim(&page, "her and mamic both learn slide_far"), "not measured");
+    // 2.30 / 2.00 cm = 1.15x <= 1.2x; 93 % >= 90 %.
+    assert_eq!(claim(&page, "about 200 demonstrations give an F nearly as accurate as 1000"), "**holds**");
+    assert!(page.contains("push 2.30 / 2.00 cm (1000) = 1.15x"), "{page}");
+    assert_eq!(claim(&page, "the receptor task's sub-goal is found at the receptor"), "**holds**");
+
+    // The pictures: fig5 (receptor) and fig6 (push_far) are linked and drawn; the variant
+    // goes into fig3; every method has its mean, every seed of a method with two its curve.
+    for file in ["fig3", "fig5", "fig6"] {
+        assert!(page.contains(&format!("(figures/{file}.svg)")), "{file} linked");
+    }
+    assert!(!out.join("figures/baselines.svg").exists(), "no baseline runs, no baseline figure");
+    let fig5 = svg_elements(&out.join("figures/fig5.svg"));
+    assert_eq!(with(&fig5, "polyline", ("class", "mean")), 2);
+    assert_eq!(with(&fig5, "polyline", ("data-method", "mamic")), 1);
+    assert_eq!(with(&fig5, "polyline", ("class", "seed")), 2, "her's two seeds; mamic has one");
+    assert_eq!(with(&fig5, "polygon", ("class", "band")), 1);
+    let fig6 = svg_elements(&out.join("figures/fig6.svg"));
+    assert_eq!(with(&fig6, "polyline", ("class", "seed")), 4);
+    // her's mean curve at its last epoch: the mean of the seeds' last values.
+    let her_mean = fig6
+        .iter()
+        .find(|(n, a)| n == "polyline" && a.iter().any(|(k, v)| k == "data-method" && v == "her"))
+        .unwrap();
+    let points = &her_mean.1.iter().find(|(k, _)| k == "points").unwrap().1;
+    assert_eq!(points.split(' ').count(), 6);
+
+    // The same inputs give the same bytes.
+    let again = root.join("again");
+    ok(&mamic(&[
+        "report",
+        runs.to_str().unwrap(),
+        csvs.to_str().unwrap(),
+        extraction.to_str().unwrap(),
+        "-o",
+        again.to_str().unwrap(),
+    ]));
+    for file in ["results.md", "figures/fig3.svg", "figures/fig5.svg", "figures/fig6.svg"] {
+        assert_eq!(
+            std::fs::read(out.join(file)).unwrap(),
+            std::fs::read(again.join(file)).unwrap(),
+            "{file}"
+        );
+    }
+}
+
+#[test]
+fn bad_inputs_are_refused_naming_the_file_the_line_and_the_field() {
+    let root = scratch("mamic-report", "refusals");
+    let out = root.join("out");
+    let report = |input: &Path| mamic(&["report", input.to_str().unwrap(), "-o", out.to_str().unwrap()]);
+
+    let bad = root.join("bad");
+    std::fs::create_dir_all(&bad).unwrap();
+    let mut text = metrics_csv(&[0.1, 0.2, 0.3], 10.0);
+    text = text.replace("\n2,8000,400,0.2,", "\n2,8000,400,zero point two,");
+    std::fs::write(bad.join("push-her-seed0.csv"), text).unwrap();
+    let err = refused(&report(&bad));
+    assert!(err.contains("push-her-seed0.csv: line 3: `test_success` is \"zero point two\""), "{err}");
+
+    std::fs::write(bad.join("push-her-seed0.csv"), metrics_csv(&[0.1, 1.5], 10.0)).unwrap();
+    let err = refused(&report(&bad));
+    assert!(err.contains("line 3: test_success 1.5 is not a share"), "{err}");
+
+    std::fs::write(bad.join("push-her-seed0.csv"), "epoch,wall_seconds\n1,3.0\n").unwrap();
+    let err = refused(&report(&bad));
+    assert!(err.contains("line 1: no column `test_success`"), "{err}");
+
+    // A config that is another run's.
+    std::fs::write(bad.join("push-her-seed0.csv"), metrics_csv(&[0.1], 10.0)).unwrap();
+    std::fs::write(bad.join("push-her-seed0.toml"), config_toml("push", "her", 3, 10)).unwrap();
+    let err = refused(&report(&bad));
+    assert!(err.contains("push-her-seed0.toml: `run.seed` is Some(3)"), "{err}");
+    std::fs::remove_file(bad.join("push-her-seed0.toml")).unwrap();
+
+    // The same run twice.
+    let twice = root.join("twice");
+    run_dir(&twice, "push-her-seed0", &[0.1], 1);
+    let err = refused(&mamic(&[
+        "report",
+        bad.to_str().unwrap(),
+        twice.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ]));
+    assert!(err.contains("two runs named push-her-seed0"), "{err}");
+
+    let err = refused(&report(&root.join("nowhere")));
+    assert!(err.contains("nowhere: no such file or folder"), "{err}");
+    assert!(!out.join("results.md").exists(), "nothing written on refusal");
+}
+
+/// docs/results.md and its figures are `mamic report`'s output on the committed CSVs of
+/// benchmarks/results/ (the default inputs): a run's CSV committed without the page
+/// regenerated, or a page edited by hand, fails here.
+#[test]
+fn the_committed_results_page_is_the_reports_output_on_the_committed_csvs() {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let out = scratch("mamic-report", "committed");
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_mamic"))
+        .current_dir(&repo)
+        .args(["report", "-o", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    ok(&run);
+    let fresh = std::fs::read_to_string(out.join("results.md")).unwrap();
+    let committed = std::fs::read_to_string(repo.join("docs/results.md")).unwrap();
+    assert_eq!(committed, fresh, "docs/results.md is stale: rerun `mamic report -o docs`");
+    for entry in std::fs::read_dir(out.join("figures")).unwrap() {
+        let name = entry.unwrap().file_name();
+        assert_eq!(
+            std::fs::read(repo.join("docs/figures").join(&name)).ok(),
+            Some(std::fs::read(out.join("figures").join(&name)).unwrap()),
+            "docs/figures/{name:?} is stale: rerun `mamic report -o docs`"
+        );
+    }
+}
