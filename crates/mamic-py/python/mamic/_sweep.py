@@ -56,6 +56,9 @@ def _run_point(config):
     log_path = run_dir.with_name(run_dir.name + ".ray.log")
     reported = len(_rows(metrics_csv))
     reported_any = False
+    # The sweep's root, where this trial's log goes beside the point's run directory
+    # (Tune's own storage under it usually made it already).
+    run_dir.parent.mkdir(parents=True, exist_ok=True)
     with open(log_path, "a") as log:
         child = subprocess.Popen([binary, "sweep", spec, "--only", name, "--jobs", "1"], cwd=cwd, stdout=log, stderr=subprocess.STDOUT)
         try:
