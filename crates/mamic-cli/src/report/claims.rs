@@ -126,7 +126,7 @@ fn learns(figure: &'static str, tasks: &Tasks, task: &str, algos: &[Algo], word:
 
 /// `her: first at 0.5 in epoch 12.5 (2 of 3 seeds)`.
 fn first_learnt_text(g: &Group) -> String {
-    let reached = g.first_learnt().iter().filter(|e| e.is_some()).count();
+    let reached = g.seeds_learnt();
     match g.first_learnt_mean() {
         Some(mean) => format!(
             "{}: {LEARNT} first at epoch {mean:.1} ({reached} of {} seeds)",

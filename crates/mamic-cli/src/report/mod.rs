@@ -16,8 +16,6 @@ mod figure;
 mod runs;
 mod summary;
 
-pub use runs::RunName;
-
 /// The inputs when none are named: the committed results, as laid out in
 /// `benchmarks/results/` (those folders that exist).
 pub const DEFAULT_INPUTS: [&str; 6] = [

@@ -58,8 +58,13 @@ impl Group<'_> {
         Spread::of(&reached).map(|s| s.mean)
     }
 
+    /// How many seeds reached [`LEARNT`].
+    pub fn seeds_learnt(&self) -> usize {
+        self.first_learnt().iter().filter(|e| e.is_some()).count()
+    }
+
     pub fn all_learnt(&self) -> bool {
-        self.first_learnt().iter().all(Option::is_some)
+        self.seeds_learnt() == self.seeds()
     }
 
     pub fn best(&self) -> Vec<f64> {
@@ -145,7 +150,7 @@ pub fn results_table(tasks: &BTreeMap<String, Vec<Group>>) -> String {
     );
     for groups in tasks.values() {
         for g in groups {
-            let reached = g.first_learnt().iter().filter(|e| e.is_some()).count();
+            let reached = g.seeds_learnt();
             let first = match g.first_learnt_mean() {
                 Some(mean) => format!("{mean:.1} ({reached} of {})", g.seeds()),
                 None => format!("never (0 of {})", g.seeds()),
