@@ -24,6 +24,38 @@ fn metrics_csv(success: &[f64], seconds: f64) -> String {
     s
 }
 
+/// metrics.csv of a MaMiC run with K = 2: the stage column and the test episodes' share
+/// reaching each sub-goal, beside the curriculum's alpha and the training success.
+fn mamic_metrics_csv(rows: &[MamicEpoch]) -> String {
+    let mut s = String::from(
+        "epoch,env_steps,updates,test_success,train_success,mean_q,actor_loss,critic_loss,epoch_seconds,wall_seconds,alpha,gen_success,stage,subgoal_1,subgoal_2\n",
+    );
+    for (i, r) in rows.iter().enumerate() {
+        s.push_str(&format!(
+            "{},{},{},{},{},-1.5,0.3,0.01,60.000,{:.3},{},0.5,{},{},{}\n",
+            i + 1,
+            4000 * (i + 1),
+            200 * (i + 1),
+            r.test,
+            r.train,
+            60.0 * (i + 1) as f64,
+            r.alpha,
+            r.stage,
+            r.reached[0],
+            r.reached[1]
+        ));
+    }
+    s
+}
+
+struct MamicEpoch {
+    test: f64,
+    train: f64,
+    alpha: f64,
+    stage: usize,
+    reached: [f64; 2],
+}
+
 fn config_toml(scene: &str, algo: &str, seed: u64, epochs: usize) -> String {
     format!("algo = \"{algo}\"\n\n[scene]\nname = \"{scene}\"\nair_goals = \"half\"\n\n[schedule]\nepochs = {epochs}\n\n[run]\nseed = {seed}\n")
 }
@@ -41,6 +73,12 @@ fn run_dir(root: &Path, name: &str, success: &[f64], budget: usize) {
 
 const RECEPTOR_HER: [[f64; 5]; 2] = [[0.0, 0.05, 0.1, 0.15, 0.1], [0.0, 0.0, 0.05, 0.05, 0.0]];
 const RECEPTOR_MAMIC: [f64; 4] = [0.0, 0.1, 0.3, 0.45];
+/// receptor-mamic-seed0's stages by epoch, its training success, alpha and the test
+/// episodes' share reaching sub-goals 1 and 2.
+const MAMIC_STAGES: [usize; 4] = [1, 2, 2, 3];
+const MAMIC_TRAIN: [f64; 4] = [0.4, 0.1, 0.7, 0.2];
+const MAMIC_ALPHA: [f64; 4] = [0.0, 0.0, 0.1, 0.0];
+const MAMIC_REACHED: [[f64; 2]; 4] = [[0.5, 0.0], [1.0, 0.2], [1.0, 0.6], [1.0, 0.9]];
 const PUSH_FAR_HER: [[f64; 6]; 2] = [[0.1, 0.3, 0.6, 0.7, 0.5, 0.8], [0.0, 0.1, 0.2, 0.3, 0.4, 0.55]];
 const PUSH_FAR_MAMIC: [[f64; 6]; 2] = [[0.2, 0.5, 0.7, 0.8, 0.9, 0.9], [0.3, 0.6, 0.8, 0.9, 0.85, 0.95]];
 
@@ -52,6 +90,16 @@ fn fixture(root: &Path) -> (PathBuf, PathBuf, PathBuf) {
         run_dir(&runs, &format!("receptor-her-seed{seed}"), s, 5);
     }
     run_dir(&runs, "receptor-mamic-seed0", &RECEPTOR_MAMIC, 8);
+    let epochs: Vec<MamicEpoch> = (0..4)
+        .map(|i| MamicEpoch {
+            test: RECEPTOR_MAMIC[i],
+            train: MAMIC_TRAIN[i],
+            alpha: MAMIC_ALPHA[i],
+            stage: MAMIC_STAGES[i],
+            reached: MAMIC_REACHED[i],
+        })
+        .collect();
+    std::fs::write(runs.join("receptor-mamic-seed0/metrics.csv"), mamic_metrics_csv(&epochs)).unwrap();
     let csvs = root.join("csvs");
     std::fs::create_dir_all(&csvs).unwrap();
     for (seed, (her, mamic)) in PUSH_FAR_HER.iter().zip(&PUSH_FAR_MAMIC).enumerate() {
@@ -77,11 +125,15 @@ fn fixture(root: &Path) -> (PathBuf, PathBuf, PathBuf) {
 
 /// The cells of the table line that starts with `| task | method |`.
 fn row(page: &str, task: &str, method: &str) -> Vec<String> {
-    let start = format!("| {task} | {method} |");
+    line_cells(page, &format!("| {task} | {method} |"))
+}
+
+/// The cells of the first table line that starts with `start`.
+fn line_cells(page: &str, start: &str) -> Vec<String> {
     let line = page
         .lines()
-        .find(|l| l.starts_with(&start))
-        .unwrap_or_else(|| panic!("no line for {task} {method} in\n{page}"));
+        .find(|l| l.starts_with(start))
+        .unwrap_or_else(|| panic!("no line starting {start:?} in\n{page}"));
     line.trim_matches('|').split('|').map(|c| c.trim().to_string()).collect()
 }
 
@@ -192,6 +244,54 @@ fn the_report_of_a_fixture_has_the_values_computed_from_its_numbers() {
         assert_eq!(cells[7], format!("{:.0} %", 100.0 * failed));
         assert_eq!(cells[8], format!("{} min", (6.0 * seconds / 60.0_f64).round()));
     }
+    // Each run: its first epochs at 0.5 and 0.9 with the wall-clock there, its best, the
+    // range of its last epochs (all six here), its wall-clock.
+    let minutes = |s: f64| format!("{} min", (s / 60.0).round());
+    for (name, success, seconds) in [
+        ("push_far-her-seed0", &PUSH_FAR_HER[0], 30.0),
+        ("push_far-mamic-seed1", &PUSH_FAR_MAMIC[1], 90.0),
+    ] {
+        let cells = line_cells(&page, &format!("| {name} |"));
+        let at = |level: f64| match success.iter().position(|&x| x >= level) {
+            Some(i) => format!("{} ({})", i + 1, minutes(seconds * (i + 1) as f64)),
+            None => "never".into(),
+        };
+        let top = success.iter().copied().fold(0.0, f64::max);
+        let top_at = success.iter().position(|&x| x == top).unwrap() + 1;
+        let lo = success.iter().copied().fold(1.0, f64::min);
+        assert_eq!(cells[1], "6", "{name}");
+        assert_eq!(cells[2], at(0.5), "{name}");
+        assert_eq!(cells[3], at(0.9), "{name}");
+        assert_eq!(cells[4], format!("{top:.2} (epoch {top_at})"), "{name}");
+        assert_eq!(cells[5], format!("{lo:.2}-{top:.2}"), "{name}");
+        assert_eq!(cells[6], minutes(6.0 * seconds), "{name}");
+    }
+    assert_eq!(line_cells(&page, "| receptor-mamic-seed0 |")[1], "4 of 8");
+
+    // The stages of the MaMiC run: each a line with its epochs, its goal's share of test
+    // episodes at the stage's first and last epoch, and training success and alpha at its
+    // last epoch.
+    let stage_lines: Vec<Vec<String>> = page
+        .lines()
+        .filter(|l| l.starts_with("| receptor-mamic-seed0 | "))
+        .skip(1)
+        .map(|l| l.trim_matches('|').split('|').map(|c| c.trim().to_string()).collect())
+        .collect();
+    assert_eq!(stage_lines.len(), 3, "{page}");
+    for (stage, (first, last)) in [(1usize, (0, 0)), (2, (1, 2)), (3, (3, 3))] {
+        let cells = &stage_lines[stage - 1];
+        let reached = |i: usize| if stage <= 2 { MAMIC_REACHED[i][stage - 1] } else { RECEPTOR_MAMIC[i] };
+        assert_eq!(cells[1], stage.to_string());
+        assert_eq!(cells[2], if stage <= 2 { format!("sub-goal {stage}") } else { "the task's goal".into() });
+        let epochs = if first == last { format!("{}", first + 1) } else { format!("{}-{}", first + 1, last + 1) };
+        assert_eq!(cells[3], epochs);
+        assert_eq!(cells[4], format!("{:.2} / {:.2}", reached(first), reached(last)));
+        assert_eq!(cells[5], format!("{:.2}", MAMIC_TRAIN[last]));
+        assert_eq!(cells[6], format!("{:.1}", MAMIC_ALPHA[last]));
+        assert!(MAMIC_STAGES[first..=last].iter().all(|&s| s == stage));
+    }
+    assert!(!page.contains("| push_far-her-seed0 | 1 |"), "runs without stages have no stage lines");
+
     // The variant is its own task.
     assert_eq!(row(&page, "pick_and_place-air", "micro-g")[4], "2.0 (1 of 1)");
 

@@ -82,10 +82,17 @@ fn per_epoch(group: &Group) -> Vec<(usize, f64, f64, f64)> {
         .collect()
 }
 
-/// One figure: a panel for each of `tasks` that has runs, side by side.
+/// The most panels side by side; more go on further rows (a page shows about three
+/// panels at a readable size).
+const PANELS_PER_ROW: usize = 3;
+
+/// One figure: a panel for each of `tasks` that has runs, side by side, in rows of
+/// [`PANELS_PER_ROW`].
 pub fn figure_svg(title: &str, tasks: &[(&str, &[Group])]) -> String {
-    let width = PANEL_W * tasks.len().max(1) as f64;
-    let height = HEADER + PANEL_H;
+    let columns = tasks.len().clamp(1, PANELS_PER_ROW);
+    let rows = tasks.len().max(1).div_ceil(PANELS_PER_ROW);
+    let width = PANEL_W * columns as f64;
+    let height = HEADER + PANEL_H * rows as f64;
     let mut s = svg_begin(width, height, title);
     // The legend: every method of the figure, with its seed count per task.
     let mut methods: BTreeMap<Algo, Vec<usize>> = BTreeMap::new();
@@ -114,7 +121,8 @@ pub fn figure_svg(title: &str, tasks: &[(&str, &[Group])]) -> String {
         r##"<text x="12" y="62" font-size="10" fill="#555">thick: the mean over seeds; band: lowest to highest seed; faint: each seed</text>"##
     );
     for (k, (task, groups)) in tasks.iter().enumerate() {
-        panel(&mut s, k as f64 * PANEL_W, HEADER, task, groups);
+        let (row, column) = (k / PANELS_PER_ROW, k % PANELS_PER_ROW);
+        panel(&mut s, column as f64 * PANEL_W, HEADER + row as f64 * PANEL_H, task, groups);
     }
     s.push_str("</svg>\n");
     s

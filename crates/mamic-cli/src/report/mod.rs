@@ -13,14 +13,16 @@ use std::path::{Path, PathBuf};
 
 mod claims;
 mod figure;
+mod per_run;
 mod runs;
 mod summary;
 
 /// The inputs when none are named: the committed results, as laid out in
 /// `benchmarks/results/` (those folders that exist).
-pub const DEFAULT_INPUTS: [&str; 6] = [
+pub const DEFAULT_INPUTS: [&str; 7] = [
     "benchmarks/results/baselines",
     "benchmarks/results/baselines-old-world",
+    "benchmarks/results/learning",
     "benchmarks/results/fig3",
     "benchmarks/results/fig5",
     "benchmarks/results/fig6",
@@ -107,7 +109,7 @@ fn write_report(inputs: &[PathBuf], found: &runs::Found, out: &Path) -> Result<V
         .map(|(k, v)| (k.as_str(), &v[..]))
         .collect();
     if !others.is_empty() {
-        drawn.push(("other".into(), "Other tasks", others));
+        drawn.push(("other".into(), "Other tasks and settings", others));
     }
     if !drawn.is_empty() {
         page.push_str("## Figures\n\n");
@@ -122,6 +124,13 @@ fn write_report(inputs: &[PathBuf], found: &runs::Found, out: &Path) -> Result<V
     if !tasks.is_empty() {
         page.push_str("## Results per task and method\n\n");
         page.push_str(&summary::results_table(&tasks));
+        page.push_str("\n## Each run\n\n");
+        page.push_str(&per_run::runs_table(&found.runs));
+        page.push('\n');
+    }
+    if let Some(table) = per_run::stages_table(&found.runs) {
+        page.push_str("## The stages of MaMiC runs\n\n");
+        page.push_str(&table);
         page.push('\n');
     }
     page.push_str("## The paper's claims\n\n");

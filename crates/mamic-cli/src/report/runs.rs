@@ -70,12 +70,35 @@ impl RunName {
     }
 }
 
-/// One epoch of a run, the columns a report uses.
-#[derive(Clone, Copy, Debug, PartialEq)]
+impl std::fmt::Display for RunName {
+    /// The name it was read from: `<scene>-<algo>[-<variant>]-seed<S>`.
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        write!(f, "{}-{}", self.scene, self.algo.name())?;
+        if let Some(v) = &self.variant {
+            write!(f, "-{v}")?;
+        }
+        write!(f, "-seed{}", self.seed)
+    }
+}
+
+/// One epoch of a run, the columns a report uses. Only `epoch` and `test_success` must
+/// be there: metrics.csv of the learner before its `wall_seconds` column, and of a run
+/// without a curriculum or stages, lack the others.
+#[derive(Clone, Debug, PartialEq)]
 pub struct EpochRow {
     pub epoch: usize,
     pub test_success: f64,
-    pub wall_seconds: f64,
+    /// Seconds since the run began, at the epoch's end.
+    pub wall_seconds: Option<f64>,
+    /// Success of the epoch's training episodes on their behaviour goals.
+    pub train_success: Option<f64>,
+    /// The micro curriculum's alpha (NaN, read as None, for runs without one).
+    pub alpha: Option<f64>,
+    /// The MaMiC stage the epoch trained in (1-based).
+    pub stage: Option<usize>,
+    /// The share of the epoch's test episodes that reached sub-goal k (`subgoal_<k>`, k
+    /// from 1), for a MaMiC run.
+    pub subgoals_reached: Vec<f64>,
 }
 
 /// A run as read.
@@ -224,9 +247,10 @@ fn visit(
     Ok(())
 }
 
-/// A CSV with a header line: the column index of each wanted name, and the data lines
-/// (with their line numbers) split into fields.
+/// A CSV with a header line: its column names, the column index of each wanted name,
+/// and the data lines (with their line numbers) split into fields.
 struct Csv {
+    header: Vec<String>,
     columns: Vec<usize>,
     lines: Vec<(usize, Vec<String>)>,
 }
@@ -238,7 +262,7 @@ fn read_csv(path: &Path, wanted: &[&str]) -> Result<Csv> {
     let (_, header) = lines
         .next()
         .ok_or_else(|| anyhow!("{}: empty, no header line", path.display()))?;
-    let header: Vec<&str> = header.split(',').map(str::trim).collect();
+    let header: Vec<String> = header.split(',').map(|h| h.trim().to_string()).collect();
     let columns = wanted
         .iter()
         .map(|w| {
@@ -250,7 +274,7 @@ fn read_csv(path: &Path, wanted: &[&str]) -> Result<Csv> {
     let lines = lines
         .map(|(i, l)| (i + 1, l.split(',').map(|f| f.trim().to_string()).collect()))
         .collect();
-    Ok(Csv { columns, lines })
+    Ok(Csv { header, columns, lines })
 }
 
 impl Csv {
@@ -262,7 +286,21 @@ impl Csv {
         k: usize,
         name: &str,
     ) -> Result<T> {
-        let text = line.1.get(self.columns[k]).ok_or_else(|| {
+        Self::parse(path, line, self.columns[k], name)
+    }
+
+    /// The column `name` where the header has it.
+    fn optional(&self, name: &str) -> Option<usize> {
+        self.header.iter().position(|h| h == name)
+    }
+
+    fn parse<T: std::str::FromStr>(
+        path: &Path,
+        line: &(usize, Vec<String>),
+        column: usize,
+        name: &str,
+    ) -> Result<T> {
+        let text = line.1.get(column).ok_or_else(|| {
             anyhow!("{}: line {}: no `{name}` field (too few fields)", path.display(), line.0)
         })?;
         text.parse().map_err(|_| {
@@ -273,14 +311,36 @@ impl Csv {
 
 /// A run's metrics: epochs counted 1, 2, 3, ... in order, success in [0, 1].
 pub fn read_metrics(path: &Path) -> Result<Vec<EpochRow>> {
-    let names = ["epoch", "test_success", "wall_seconds"];
+    let names = ["epoch", "test_success"];
     let csv = read_csv(path, &names)?;
+    let optional = |name: &str| csv.optional(name).map(|column| (column, name.to_string()));
+    let wall = optional("wall_seconds");
+    let train = optional("train_success");
+    let alpha = optional("alpha");
+    let stage = optional("stage");
+    // subgoal_1, subgoal_2, ... while the header has them.
+    let subgoals: Vec<(usize, String)> =
+        (1..).map_while(|k| optional(&format!("subgoal_{k}"))).collect();
+    let number = |line: &(usize, Vec<String>), column: &Option<(usize, String)>| -> Result<Option<f64>> {
+        column
+            .as_ref()
+            .map(|(c, name)| Csv::parse::<f64>(path, line, *c, name))
+            .transpose()
+            .map(|v| v.filter(|x| !x.is_nan()))
+    };
     let mut rows = Vec::with_capacity(csv.lines.len());
     for line in &csv.lines {
         let row = EpochRow {
             epoch: csv.field(path, line, 0, names[0])?,
             test_success: csv.field(path, line, 1, names[1])?,
-            wall_seconds: csv.field(path, line, 2, names[2])?,
+            wall_seconds: number(line, &wall)?,
+            train_success: number(line, &train)?,
+            alpha: number(line, &alpha)?,
+            stage: stage.as_ref().map(|(c, name)| Csv::parse(path, line, *c, name)).transpose()?,
+            subgoals_reached: subgoals
+                .iter()
+                .map(|(c, name)| Csv::parse(path, line, *c, name))
+                .collect::<Result<_>>()?,
         };
         if row.epoch != rows.len() + 1 {
             bail!(
@@ -394,7 +454,10 @@ mod tests {
         let name = RunName::parse("receptor-mamic-seed0").unwrap();
         assert_eq!((name.algo, name.variant, name.seed), (Algo::Mamic, None, 0));
         let name = RunName::parse("push_hard-micro-sg-seed3").unwrap();
-        assert_eq!((name.algo, name.variant), (Algo::MicroSg, None));
+        assert_eq!((name.algo, name.variant.clone()), (Algo::MicroSg, None));
+        for text in ["push_hard-micro-sg-seed3", "pick_and_place-micro-g-air-seed12", "push-her-w8_b2048_hostB-seed0"] {
+            assert_eq!(RunName::parse(text).unwrap().to_string(), text);
+        }
     }
 
     #[test]

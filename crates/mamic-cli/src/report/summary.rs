@@ -85,10 +85,11 @@ impl Group<'_> {
         failed as f64 / self.seeds() as f64
     }
 
-    /// Mean wall-clock of the runs (s), to their last epoch.
-    pub fn wall_seconds(&self) -> f64 {
-        let walls: Vec<f64> = self.runs.iter().map(|r| r.rows.last().map_or(0.0, |row| row.wall_seconds)).collect();
-        Spread::of(&walls).map_or(0.0, |s| s.mean)
+    /// Mean wall-clock of the runs (s), to their last epoch, over the runs whose metrics
+    /// have it.
+    pub fn wall_seconds(&self) -> Option<f64> {
+        let walls: Vec<f64> = self.runs.iter().filter_map(|r| r.rows.last()?.wall_seconds).collect();
+        Spread::of(&walls).map(|s| s.mean)
     }
 
     pub fn any_partial(&self) -> bool {
@@ -165,7 +166,7 @@ pub fn results_table(tasks: &BTreeMap<String, Vec<Group>>) -> String {
                 share_text(Spread::of(&g.best())),
                 share_text(Spread::of(&g.last())),
                 100.0 * g.failed_share(),
-                duration_text(g.wall_seconds()),
+                g.wall_seconds().map_or("-".into(), duration_text),
             ));
         }
     }
