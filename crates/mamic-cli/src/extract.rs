@@ -11,7 +11,9 @@
 //! - `subgoal_stats.csv`: per sub-goal index, how often it was found, in which space, at
 //!   which step, where (and, for receptor demonstrations, how often near the receptor);
 //! - `f_error.csv`: F's held-out error against the number of training demonstrations;
-//! - `fig4.png`: the paper's Fig. 4 for the first three demonstrations.
+//! - `fig4.png`: the paper's Fig. 4 for the first three demonstrations, and
+//!   `fig4_signals.csv`, its numbers (for `mamic report`, which draws it again from a
+//!   committed copy).
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use mamic_sim::env::goal_distance;
@@ -31,6 +33,7 @@ pub const MODEL_FILE: &str = "subgoals.safetensors";
 pub const STATS_FILE: &str = "subgoal_stats.csv";
 pub const ERROR_FILE: &str = "f_error.csv";
 pub const FIGURE_FILE: &str = "fig4.png";
+pub const SIGNALS_FILE: &str = "fig4_signals.csv";
 /// The demonstrations [`prepare_subgoal_model`] generates, in its cache directory.
 pub const DEMOS_FILE: &str = "demos.mcap";
 /// Where MaMiC training caches F by default, relative to the working directory (the
@@ -49,7 +52,7 @@ const RECEPTOR_RADIUS: f64 = 0.05;
 /// is measured at (below the number of training demonstrations, which is measured too).
 const MAX_HELD_OUT: usize = 200;
 const TRAIN_SIZES: [usize; 7] = [10, 20, 50, 100, 200, 500, 1000];
-/// Demonstrations drawn in `fig4.png`.
+/// Demonstrations drawn in `fig4.png` (and written to `fig4_signals.csv`).
 const FIGURE_DEMOS: usize = 3;
 /// Bumped when the cache's contents change meaning (part of its key).
 const CACHE_VERSION: u32 = 1;
@@ -120,14 +123,15 @@ pub fn extract_verb(args: ExtractArgs) -> Result<()> {
 
 fn print_summary(s: &ExtractSummary) {
     println!(
-        "{} demonstrations, {} with all sub-goals ({} held out); wrote {} ({}, {}, {})",
+        "{} demonstrations, {} with all sub-goals ({} held out); wrote {} ({}, {}, {}, {})",
         s.demos,
         s.complete,
         s.held_out,
         s.model.display(),
         STATS_FILE,
         ERROR_FILE,
-        FIGURE_FILE
+        FIGURE_FILE,
+        SIGNALS_FILE
     );
     for (n, errors) in &s.errors {
         let each: Vec<String> = errors.iter().map(|e| format!("{e:.4}")).collect();
@@ -151,7 +155,7 @@ fn check_out_dir(dir: &Path, force: bool) -> Result<()> {
     if dir.exists() && !dir.is_dir() {
         bail!("-o {}: not a directory", dir.display());
     }
-    let ours = [MODEL_FILE, STATS_FILE, ERROR_FILE, FIGURE_FILE];
+    let ours = [MODEL_FILE, STATS_FILE, ERROR_FILE, FIGURE_FILE, SIGNALS_FILE];
     if let Some(found) = ours.iter().find(|f| dir.join(f).exists()) {
         if !force {
             bail!(
@@ -350,6 +354,8 @@ pub fn extract_into(
     )
     .with_context(|| format!("writing {}", dir.join(ERROR_FILE).display()))?;
     mamic_io::write_png_image(&dir.join(FIGURE_FILE), &figure)?;
+    write_bytes_atomically(&dir.join(SIGNALS_FILE), signals_csv(demos, &rows).as_bytes())
+        .with_context(|| format!("writing {}", dir.join(SIGNALS_FILE).display()))?;
 
     let held_out_error = errors.last().map(|(_, e)| e.clone()).unwrap_or_default();
     let info = ModelInfo {
@@ -519,6 +525,29 @@ fn error_csv(k: usize, held_out: usize, errors: &[(usize, Vec<f64>)]) -> String 
             let _ = write!(csv, ",{e:.5}");
         }
         csv.push('\n');
+    }
+    csv
+}
+
+/// `fig4_signals.csv`: the numbers of `fig4.png`, a line per drawn demonstration and
+/// state: the dense reward -||achieved - desired||^2, its step difference, the
+/// normalised gradient ratio p, and whether the state is a chosen peak's spike.
+fn signals_csv(demos: &[Trajectory], rows: &[&Extraction]) -> String {
+    let mut csv =
+        String::from("demo_seed,state,dense_reward,reward_gradient,gradient_ratio,chosen_peak\n");
+    for (t, e) in demos.iter().zip(rows).take(FIGURE_DEMOS) {
+        let peaks = e.peak_steps();
+        for state in 0..e.r_dense.len() {
+            let _ = writeln!(
+                csv,
+                "{},{state},{:.6e},{:.6e},{:.6},{}",
+                t.seed,
+                -e.r_dense[state],
+                -e.r_grad[state],
+                e.p[state],
+                u8::from(peaks.contains(&state))
+            );
+        }
     }
     csv
 }

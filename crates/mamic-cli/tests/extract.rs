@@ -4,7 +4,7 @@
 //! without work).
 use mamic_cli::extract::{
     prepare_subgoal_model, prepare_subgoal_model_with, Prepared, SubgoalSpec, ERROR_FILE,
-    FIGURE_FILE, MODEL_FILE, STATS_FILE,
+    FIGURE_FILE, MODEL_FILE, SIGNALS_FILE, STATS_FILE,
 };
 use mamic_nn::Checkpoint;
 use mamic_sim::SceneConfig;
@@ -192,6 +192,26 @@ fn extract_writes_f_the_tables_and_the_figure() {
     assert!(pixels[..frame.buffer_size()]
         .chunks_exact(3)
         .any(|p| p == red));
+
+    // Its numbers: three demonstrations' states in order, at most K = 2 chosen peaks in
+    // each (and some in all), the ratio in [0, 1], the dense reward at most 0.
+    let (header, rows) = csv(&dir.join(SIGNALS_FILE));
+    assert_eq!(
+        header,
+        ["demo_seed", "state", "dense_reward", "reward_gradient", "gradient_ratio", "chosen_peak"]
+    );
+    let mut seeds: Vec<&str> = rows.iter().map(|r| r[0].as_str()).collect();
+    seeds.dedup();
+    assert_eq!(seeds.len(), 3, "{seeds:?}");
+    assert!(rows.iter().any(|r| r[5] == "1"), "no chosen peak");
+    for seed in seeds {
+        let demo: Vec<&Vec<String>> = rows.iter().filter(|r| r[0] == seed).collect();
+        let states: Vec<usize> = demo.iter().map(|r| r[1].parse().unwrap()).collect();
+        assert_eq!(states, (0..demo.len()).collect::<Vec<_>>());
+        let peaks = demo.iter().filter(|r| r[5] == "1").count();
+        assert!(peaks <= 2, "demonstration {seed}: {peaks} peaks");
+        assert!(demo.iter().all(|r| (0.0..=1.0).contains(&number(&r[4])) && number(&r[2]) <= 0.0));
+    }
     std::fs::remove_dir_all(dir.parent().unwrap()).ok();
 }
 
@@ -203,7 +223,7 @@ fn extract_is_deterministic() {
         let dir = root.join(name);
         extract_receptor_k2(&dir);
         let files =
-            [STATS_FILE, ERROR_FILE, FIGURE_FILE].map(|f| std::fs::read(dir.join(f)).unwrap());
+            [STATS_FILE, ERROR_FILE, FIGURE_FILE, SIGNALS_FILE].map(|f| std::fs::read(dir.join(f)).unwrap());
         // The same tensors and metadata (the file's header lists its metadata in no
         // fixed order).
         models.push((files, Checkpoint::load(&dir.join(MODEL_FILE)).unwrap()));

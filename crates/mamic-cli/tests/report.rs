@@ -112,14 +112,31 @@ fn fixture(root: &Path) -> (PathBuf, PathBuf, PathBuf) {
     std::fs::create_dir_all(&extraction).unwrap();
     std::fs::write(
         extraction.join("push-f_error.csv"),
-        "train_demos,held_out_demos,mean_error_m\n50,200,0.05\n200,200,0.0230\n1000,200,0.0200\n",
+        "train_demos,held_out_demos,mean_error_m,subgoal_1_error_m\n50,200,0.05,0.05\n200,200,0.0230,0.0230\n1000,200,0.0200,0.0200\n",
     )
     .unwrap();
     std::fs::write(
         extraction.join("receptor-subgoal_stats.csv"),
-        "subgoal,f_space,found_share,receptor_5cm_share\n1,gripper,1.0,0.0\n2,object,1.0,0.93\nany,,1.0,0.93\n",
+        "subgoal,f_space,found_share,gripper_share,object_share,receptor_5cm_share\n\
+         1,gripper,1.0,0.9,0.1,0.0\n2,object,0.95,0.25,0.75,0.93\nany,,1.0,,,0.93\n",
     )
     .unwrap();
+    std::fs::write(
+        extraction.join("receptor-f_error.csv"),
+        "train_demos,held_out_demos,mean_error_m,subgoal_1_error_m,subgoal_2_error_m\n\
+         50,100,0.05,0.04,0.06\n200,100,0.03,0.02,0.04\n980,100,0.02,0.015,0.025\n",
+    )
+    .unwrap();
+    // Fig. 4's signals of two demonstrations (seeds 4 and 5), with peaks at states 1 and
+    // 2 of the first and 3 of the second.
+    let mut signals = String::from("demo_seed,state,dense_reward,reward_gradient,gradient_ratio,chosen_peak\n");
+    for (seed, peaks) in [(4, &[1, 2][..]), (5, &[3][..])] {
+        for state in 0..5 {
+            let peak = u8::from(peaks.contains(&state));
+            signals.push_str(&format!("{seed},{state},{},{},{},{peak}\n", -0.1 / (1.0 + state as f64), 0.01 * state as f64, 0.25 * state as f64));
+        }
+    }
+    std::fs::write(extraction.join("receptor-fig4_signals.csv"), signals).unwrap();
     (runs, csvs, extraction)
 }
 
@@ -209,7 +226,7 @@ fn the_report_of_a_fixture_has_the_values_computed_from_its_numbers() {
         "-o",
         out.to_str().unwrap(),
     ]));
-    assert!(text.contains("8 runs"), "{text}");
+    assert!(text.contains("8 runs, 4 extraction tables"), "{text}");
     assert!(text.contains("push-her-seed0-hostB.csv"), "the unread file is named: {text}");
     let page = std::fs::read_to_string(out.join("results.md")).unwrap();
 
@@ -307,9 +324,27 @@ fn the_report_of_a_fixture_has_the_values_computed_from_its_numbers() {
     let steadier = if sd(&m) < sd(&h) { "**holds**" } else { "**does not hold**" };
     assert_eq!(claim(&page, "her varies across seeds on push_far much more than mamic"), steadier);
     assert_eq!(claim(&page, "her and mamic both learn slide_far"), "not measured");
-    // 2.30 / 2.00 cm = 1.15x <= 1.2x; 93 % >= 90 %.
-    assert_eq!(claim(&page, "about 200 demonstrations give an F nearly as accurate as 1000"), "**holds**");
-    assert!(page.contains("push 2.30 / 2.00 cm (1000) = 1.15x"), "{page}");
+    // push: 2.30 / 2.00 cm = 1.15x; receptor: 3.00 / 2.00 = 1.50x > 1.2x; 93 % >= 90 %.
+    assert_eq!(
+        claim(&page, "about 200 demonstrations give an F nearly as accurate as 1000"),
+        "**does not hold**"
+    );
+    assert!(page.contains("push 2.30 / 2.00 cm (1000) = 1.15x; receptor 3.00 / 2.00 cm (980) = 1.50x"), "{page}");
+
+    // The extraction table: a line per scene with what its files hold.
+    let cells = line_cells(&page, "| receptor | 2 |");
+    assert_eq!(cells[2], "1: 100.0 %, gripper (90 %); 2: 95.0 %, object (75 %)");
+    assert_eq!(cells[3], "93.0 %");
+    assert_eq!(cells[4], "3.00 / 2.00 (980 trained, 100 held out; 1: 2.00 / 1.50, 2: 4.00 / 2.50)");
+    assert_eq!(cells[5], "1.50x");
+    let cells = line_cells(&page, "| push | 1 |");
+    assert_eq!((cells[2].as_str(), cells[4].as_str(), cells[5].as_str()), ("-", "2.30 / 2.00 (1000 trained, 200 held out)", "1.15x"));
+    // Fig. 4 drawn from the signals: a panel per demonstration and signal, a red line per
+    // chosen peak in each of its demonstration's three panels.
+    assert!(page.contains("(figures/fig4-receptor.svg)"));
+    let fig4 = svg_elements(&out.join("figures/fig4-receptor.svg"));
+    assert_eq!(with(&fig4, "polyline", ("class", "signal")), 2 * 3);
+    assert_eq!(fig4.iter().filter(|(n, a)| n == "line" && a.iter().any(|(k, v)| k == "class" && v == "peak")).count(), (2 + 1) * 3);
     assert_eq!(claim(&page, "the receptor task's sub-goal is found at the receptor"), "**holds**");
 
     // The pictures: fig5 (receptor) and fig6 (push_far) are linked and drawn; the variant
@@ -393,6 +428,25 @@ fn bad_inputs_are_refused_naming_the_file_the_line_and_the_field() {
     ]));
     assert!(err.contains("two runs named push-her-seed0"), "{err}");
 
+    // Extraction tables: a state out of order, a space that is none of F's.
+    let tables = root.join("tables");
+    std::fs::create_dir_all(&tables).unwrap();
+    std::fs::write(
+        tables.join("push-fig4_signals.csv"),
+        "demo_seed,state,dense_reward,reward_gradient,gradient_ratio,chosen_peak\n0,0,-0.1,0,0,0\n0,2,-0.1,0,0,0\n",
+    )
+    .unwrap();
+    let err = refused(&report(&tables));
+    assert!(err.contains("push-fig4_signals.csv: line 3: state 2 of demonstration 0 where 1 was due"), "{err}");
+    std::fs::remove_file(tables.join("push-fig4_signals.csv")).unwrap();
+    std::fs::write(
+        tables.join("push-subgoal_stats.csv"),
+        "subgoal,f_space,found_share,gripper_share,object_share\n1,elbow,1.0,0.5,0.5\n",
+    )
+    .unwrap();
+    let err = refused(&report(&tables));
+    assert!(err.contains("push-subgoal_stats.csv: line 2: f_space \"elbow\" is neither gripper nor object"), "{err}");
+
     let err = refused(&report(&root.join("nowhere")));
     assert!(err.contains("nowhere: no such file or folder"), "{err}");
     assert!(!out.join("results.md").exists(), "nothing written on refusal");
@@ -416,10 +470,9 @@ fn the_committed_results_page_is_the_reports_output_on_the_committed_csvs() {
     assert_eq!(committed, fresh, "docs/results.md is stale: rerun `mamic report -o docs`");
     for entry in std::fs::read_dir(out.join("figures")).unwrap() {
         let name = entry.unwrap().file_name();
-        assert_eq!(
-            std::fs::read(repo.join("docs/figures").join(&name)).ok(),
-            Some(std::fs::read(out.join("figures").join(&name)).unwrap()),
-            "docs/figures/{name:?} is stale: rerun `mamic report -o docs`"
-        );
+        // Compared without printing the bytes of a stale picture.
+        let same = std::fs::read(repo.join("docs/figures").join(&name)).ok()
+            == Some(std::fs::read(out.join("figures").join(&name)).unwrap());
+        assert!(same, "docs/figures/{name:?} is stale: rerun `mamic report -o docs`");
     }
 }

@@ -221,8 +221,8 @@ fn extraction_claims(found: &Found) -> Vec<Claim> {
         .extraction
         .iter()
         .filter_map(|table| {
-            let (_, at_200) = table.mean_error.iter().find(|(n, _)| *n == 200)?;
-            let (all, at_all) = table.mean_error.iter().max_by_key(|(n, _)| *n)?;
+            let (_, at_200, _) = table.at(200)?;
+            let (all, at_all, _) = table.most()?;
             (*all >= ABOUT_1000).then(|| (table.scene.clone(), *at_200, *at_all, *all))
         })
         .collect();
@@ -244,14 +244,15 @@ fn extraction_claims(found: &Found) -> Vec<Claim> {
     }
     let claim = "the receptor task's sub-goal is found at the receptor".to_string();
     let rule = format!("a sub-goal within 5 cm of the receptor in >= {:.0} % of demonstrations", 100.0 * AT_THE_RECEPTOR);
-    claims.push(match &found.receptor_share {
+    let receptor = found.subgoal_stats.iter().find(|s| s.scene == "receptor").and_then(|s| s.receptor_share);
+    claims.push(match receptor {
         None => not_measured("Fig. 4", claim, rule),
-        Some(r) => Claim {
+        Some(share) => Claim {
             figure: "Fig. 4",
             claim,
             rule,
-            measured: format!("{:.1} % of demonstrations", 100.0 * r.share),
-            verdict: verdict(r.share >= AT_THE_RECEPTOR),
+            measured: format!("{:.1} % of demonstrations", 100.0 * share),
+            verdict: verdict(share >= AT_THE_RECEPTOR),
             partial: false,
         },
     });

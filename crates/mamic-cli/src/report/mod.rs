@@ -12,6 +12,7 @@ use mamic_util::atomic::write_bytes_atomically;
 use std::path::{Path, PathBuf};
 
 mod claims;
+mod extraction;
 mod figure;
 mod per_run;
 mod runs;
@@ -54,7 +55,8 @@ pub fn report_verb(args: ReportArgs) -> Result<()> {
         args.inputs
     };
     let found = runs::find(&inputs)?;
-    if found.runs.is_empty() && found.extraction.is_empty() && found.receptor_share.is_none() {
+    let tables = found.extraction.len() + found.subgoal_stats.len() + found.signals.len();
+    if found.runs.is_empty() && tables == 0 {
         bail!(
             "no runs or extraction tables under {}",
             inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
@@ -67,7 +69,7 @@ pub fn report_verb(args: ReportArgs) -> Result<()> {
     println!(
         "report: {} runs, {} extraction tables; wrote {}",
         found.runs.len(),
-        found.extraction.len(),
+        tables,
         written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
     );
     Ok(())
@@ -133,6 +135,21 @@ fn write_report(inputs: &[PathBuf], found: &runs::Found, out: &Path) -> Result<V
         page.push_str(&table);
         page.push('\n');
     }
+    if !(found.extraction.is_empty() && found.subgoal_stats.is_empty() && found.signals.is_empty()) {
+        page.push_str("## Sub-goal extraction (Fig. 4)\n\n");
+        if !(found.extraction.is_empty() && found.subgoal_stats.is_empty()) {
+            page.push_str(&extraction::extraction_table(&found.extraction, &found.subgoal_stats));
+            page.push('\n');
+        }
+        for signals in &found.signals {
+            let file = format!("fig4-{}", signals.scene);
+            let path = figures_dir.join(format!("{file}.svg"));
+            write_bytes_atomically(&path, extraction::fig4_svg(signals).as_bytes())
+                .with_context(|| format!("{}: cannot write", path.display()))?;
+            page.push_str(&format!("![Fig. 4, {}](figures/{file}.svg)\n\n", signals.scene));
+            written.push(path);
+        }
+    }
     page.push_str("## The paper's claims\n\n");
     page.push_str(&claims::claims_table(&claims::claims(found, &tasks)));
     page.push_str("\n## Read\n\n");
@@ -142,8 +159,11 @@ fn write_report(inputs: &[PathBuf], found: &runs::Found, out: &Path) -> Result<V
     for table in &found.extraction {
         page.push_str(&format!("- {}\n", table.source.display()));
     }
-    if let Some(share) = &found.receptor_share {
-        page.push_str(&format!("- {}\n", share.source.display()));
+    for table in &found.subgoal_stats {
+        page.push_str(&format!("- {}\n", table.source.display()));
+    }
+    for table in &found.signals {
+        page.push_str(&format!("- {}\n", table.source.display()));
     }
     for (path, why) in &found.ignored {
         page.push_str(&format!("- not read: {} ({why})\n", path.display()));

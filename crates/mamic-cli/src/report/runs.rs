@@ -9,8 +9,10 @@
 //! epoch budget and must agree with its name.
 //!
 //! Beside runs, the sub-goal extraction's tables (`<scene>-f_error.csv`,
-//! `<scene>-subgoal_stats.csv`, as `mamic extract` writes them and
-//! `benchmarks/results/extraction/` holds them) feed the claims about Fig. 4.
+//! `<scene>-subgoal_stats.csv`, `<scene>-fig4_signals.csv`, as `mamic extract` writes
+//! them and `benchmarks/results/extraction/` holds them; read by `super::extraction`)
+//! feed Fig. 4, the extraction table and the claims about Fig. 4.
+use super::extraction::{self, ExtractionError, Signals, SubgoalStats};
 use anyhow::{anyhow, bail, Context, Result};
 use mamic_core::run::{CONFIG_FILE, METRICS_FILE};
 use mamic_core::Algo;
@@ -123,31 +125,17 @@ impl Run {
     }
 }
 
-/// F's held-out error (m) against the number of training demonstrations, of one scene.
-#[derive(Clone, Debug)]
-pub struct ExtractionError {
-    pub scene: String,
-    pub source: PathBuf,
-    /// (training demonstrations, mean held-out error in m), in the file's order.
-    pub mean_error: Vec<(usize, f64)>,
-}
-
-/// Receptor's sub-goal statistics: the share of demonstrations whose sub-goal lies
-/// within 5 cm of the receptor.
-#[derive(Clone, Debug)]
-pub struct ReceptorShare {
-    pub source: PathBuf,
-    pub share: f64,
-}
-
 /// Everything found under a report's inputs.
 #[derive(Debug, Default)]
 pub struct Found {
     /// Sorted by name.
     pub runs: Vec<Run>,
-    /// Sorted by scene.
+    /// F's error tables, sorted by scene.
     pub extraction: Vec<ExtractionError>,
-    pub receptor_share: Option<ReceptorShare>,
+    /// Sub-goal statistics, sorted by scene.
+    pub subgoal_stats: Vec<SubgoalStats>,
+    /// Fig. 4's signals, sorted by scene.
+    pub signals: Vec<Signals>,
     /// CSV files and folders that are neither (with the reason), for the user to see.
     pub ignored: Vec<(PathBuf, String)>,
 }
@@ -157,17 +145,17 @@ pub struct Found {
 pub fn find(inputs: &[PathBuf]) -> Result<Found> {
     let mut found = Found::default();
     let mut by_name: BTreeMap<RunName, Run> = BTreeMap::new();
-    let mut extraction = BTreeMap::new();
+    let mut tables = Tables::default();
     for input in inputs {
         if !input.exists() {
             bail!("{}: no such file or folder", input.display());
         }
-        walk(input, &mut |path| {
-            visit(path, &mut by_name, &mut extraction, &mut found)
-        })?;
+        walk(input, &mut |path| visit(path, &mut by_name, &mut tables, &mut found))?;
     }
     found.runs = by_name.into_values().collect();
-    found.extraction = extraction.into_values().collect();
+    found.extraction = tables.errors.into_values().collect();
+    found.subgoal_stats = tables.stats.into_values().collect();
+    found.signals = tables.signals.into_values().collect();
     Ok(found)
 }
 
@@ -190,26 +178,35 @@ fn walk(path: &Path, each: &mut dyn FnMut(&Path) -> Result<()>) -> Result<()> {
     }
 }
 
+/// The extraction's tables found so far, by scene (a later file of a scene replaces an
+/// earlier one, as inputs are walked in order).
+#[derive(Default)]
+struct Tables {
+    errors: BTreeMap<String, ExtractionError>,
+    stats: BTreeMap<String, SubgoalStats>,
+    signals: BTreeMap<String, Signals>,
+}
+
 fn visit(
     path: &Path,
     runs: &mut BTreeMap<RunName, Run>,
-    extraction: &mut BTreeMap<String, ExtractionError>,
+    tables: &mut Tables,
     found: &mut Found,
 ) -> Result<()> {
     let file_name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
     let (metrics, config, name) = if path.is_dir() {
         (path.join(METRICS_FILE), path.join(CONFIG_FILE), file_name)
     } else if let Some(stem) = file_name.strip_suffix(".csv") {
-        if let Some(scene) = stem.strip_suffix("-f_error") {
-            let table = read_f_error(path, scene)?;
-            extraction.insert(scene.to_string(), table);
+        if let Some(scene) = stem.strip_suffix(extraction::F_ERROR) {
+            tables.errors.insert(scene.to_string(), extraction::read_f_error(path, scene)?);
             return Ok(());
         }
-        if stem == "receptor-subgoal_stats" {
-            found.receptor_share = Some(read_receptor_share(path)?);
+        if let Some(scene) = stem.strip_suffix(extraction::SUBGOAL_STATS) {
+            tables.stats.insert(scene.to_string(), extraction::read_subgoal_stats(path, scene)?);
             return Ok(());
         }
-        if stem.ends_with("-subgoal_stats") {
+        if let Some(scene) = stem.strip_suffix(extraction::SIGNALS) {
+            tables.signals.insert(scene.to_string(), extraction::read_signals(path, scene)?);
             return Ok(());
         }
         (path.to_path_buf(), path.with_extension("toml"), stem)
@@ -249,13 +246,13 @@ fn visit(
 
 /// A CSV with a header line: its column names, the column index of each wanted name,
 /// and the data lines (with their line numbers) split into fields.
-struct Csv {
+pub(super) struct Csv {
     header: Vec<String>,
-    columns: Vec<usize>,
-    lines: Vec<(usize, Vec<String>)>,
+    pub(super) columns: Vec<usize>,
+    pub(super) lines: Vec<(usize, Vec<String>)>,
 }
 
-fn read_csv(path: &Path, wanted: &[&str]) -> Result<Csv> {
+pub(super) fn read_csv(path: &Path, wanted: &[&str]) -> Result<Csv> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
     let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
@@ -279,7 +276,7 @@ fn read_csv(path: &Path, wanted: &[&str]) -> Result<Csv> {
 
 impl Csv {
     /// Field `k` of the wanted columns on a line, parsed.
-    fn field<T: std::str::FromStr>(
+    pub(super) fn field<T: std::str::FromStr>(
         &self,
         path: &Path,
         line: &(usize, Vec<String>),
@@ -290,11 +287,11 @@ impl Csv {
     }
 
     /// The column `name` where the header has it.
-    fn optional(&self, name: &str) -> Option<usize> {
+    pub(super) fn optional(&self, name: &str) -> Option<usize> {
         self.header.iter().position(|h| h == name)
     }
 
-    fn parse<T: std::str::FromStr>(
+    pub(super) fn parse<T: std::str::FromStr>(
         path: &Path,
         line: &(usize, Vec<String>),
         column: usize,
@@ -406,37 +403,6 @@ fn read_budget(path: &Path, name: &RunName) -> Result<usize> {
         .filter(|&e| e > 0)
         .ok_or_else(|| anyhow!("{}: `schedule.epochs` is not a positive integer", path.display()))?;
     Ok(epochs as usize)
-}
-
-fn read_f_error(path: &Path, scene: &str) -> Result<ExtractionError> {
-    let names = ["train_demos", "mean_error_m"];
-    let csv = read_csv(path, &names)?;
-    let mean_error = csv
-        .lines
-        .iter()
-        .map(|line| Ok((csv.field(path, line, 0, names[0])?, csv.field(path, line, 1, names[1])?)))
-        .collect::<Result<Vec<_>>>()?;
-    Ok(ExtractionError {
-        scene: scene.to_string(),
-        source: path.to_path_buf(),
-        mean_error,
-    })
-}
-
-/// The `any` line's `receptor_5cm_share` (a sub-goal of the demonstration within 5 cm
-/// of the receptor).
-fn read_receptor_share(path: &Path) -> Result<ReceptorShare> {
-    let names = ["subgoal", "receptor_5cm_share"];
-    let csv = read_csv(path, &names)?;
-    let line = csv
-        .lines
-        .iter()
-        .find(|l| l.1.get(csv.columns[0]).is_some_and(|s| s == "any"))
-        .ok_or_else(|| anyhow!("{}: no line for subgoal `any`", path.display()))?;
-    Ok(ReceptorShare {
-        source: path.to_path_buf(),
-        share: csv.field(path, line, 1, names[1])?,
-    })
 }
 
 #[cfg(test)]
