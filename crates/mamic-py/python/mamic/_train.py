@@ -133,8 +133,9 @@ def extract(demos, out, subgoals=2, seed=0, force=False):
     """Sub-goals from demonstrations and the sub-goal extractor F, as ``mamic extract``:
     ``demos`` is an MCAP file of ``mamic demo`` (or ``mamic.make`` episodes recorded by
     it), ``out`` the directory that receives ``subgoals.safetensors`` (F),
-    ``subgoal_stats.csv``, ``f_error.csv`` and ``fig4.png``. Returns a dict: ``model``
-    (F's path), ``stats`` and ``f_error`` (the two tables as lists of dicts).
+    ``subgoal_stats.csv``, ``f_error.csv``, ``fig4.png`` and ``fig4_signals.csv``. Returns
+    a dict: ``model`` (F's path), ``stats`` and ``f_error`` (the two tables as lists of
+    dicts).
     Raises RuntimeError with the command's message when it fails."""
     args = [_binary(), "extract", str(demos), "--subgoals", str(subgoals), "--seed", str(seed), "-o", str(out)]
     if force:
