@@ -317,7 +317,19 @@ fn the_report_of_a_fixture_has_the_values_computed_from_its_numbers() {
     assert_eq!(claim(&page, "mamic solves receptor"), "does not hold so far");
     assert_eq!(claim(&page, "micro-g fails receptor"), "not measured");
     assert_eq!(claim(&page, "her and mamic both learn push_far"), "**holds**");
-    // mamic's mean first epoch (2.0) is before her's (3 and 6: 4.5).
+    // Judged at 0.8 on push_far (issue 15): every mamic seed gets there, her's second
+    // never does (so counts as later).
+    let at = |seeds: &[[f64; 6]; 2]| -> Vec<Option<usize>> {
+        seeds.iter().map(|s| s.iter().position(|&x| x >= 0.8).map(|i| i + 1)).collect()
+    };
+    let (mamic_at, her_at) = (at(&PUSH_FAR_MAMIC), at(&PUSH_FAR_HER));
+    assert!(mamic_at.iter().all(Option::is_some) && her_at.iter().any(Option::is_none));
+    let mamic_mean = mamic_at.iter().flatten().sum::<usize>() as f64 / 2.0;
+    let her_reached: Vec<usize> = her_at.iter().flatten().copied().collect();
+    assert!(page.contains(&format!(
+        "mamic: 0.8 first at epoch {mamic_mean:.1} (2 of 2 seeds); her: 0.8 first at epoch {:.1} (1 of 2 seeds)",
+        her_reached[0] as f64
+    )), "{page}");
     assert_eq!(claim(&page, "mamic learns push_far faster than her"), "**holds**");
     let (h, m): (Vec<f64>, Vec<f64>) =
         PUSH_FAR_HER.iter().zip(&PUSH_FAR_MAMIC).map(|(h, m)| (h[5], m[5])).unzip();

@@ -15,6 +15,9 @@ const AT_THE_RECEPTOR: f64 = 0.9;
 /// The paper's "1000 demonstrations": an extraction's largest training set (all the
 /// demonstrations in which every sub-goal was found) counts from this many.
 const ABOUT_1000: usize = 900;
+/// The success at which Fig. 6's "faster" is judged on push_far (issue 15; slide_far's is
+/// [`LEARNT`]).
+const FAST_ON_PUSH_FAR: f64 = 0.8;
 /// DDPG alone "about 0": its best test success stays below this.
 const ABOUT_ZERO: f64 = 0.1;
 
@@ -125,29 +128,31 @@ fn learns(figure: &'static str, tasks: &Tasks, task: &str, algos: &[Algo], word:
 }
 
 /// `her: first at 0.5 in epoch 12.5 (2 of 3 seeds)`.
-fn first_learnt_text(g: &Group) -> String {
-    let reached = g.seeds_learnt();
-    match g.first_learnt_mean() {
+fn first_reaching_text(g: &Group, level: f64) -> String {
+    let reached = g.seeds_reaching(level);
+    match g.first_reaching_mean(level) {
         Some(mean) => format!(
-            "{}: {LEARNT} first at epoch {mean:.1} ({reached} of {} seeds)",
+            "{}: {level} first at epoch {mean:.1} ({reached} of {} seeds)",
             g.algo.name(),
             g.seeds()
         ),
-        None => format!("{}: never at {LEARNT} ({} seeds)", g.algo.name(), g.seeds()),
+        None => format!("{}: never at {level} ({} seeds)", g.algo.name(), g.seeds()),
     }
 }
 
-/// Fig. 6: MaMiC learns `task` sooner than HER.
-fn faster(tasks: &Tasks, task: &str) -> Claim {
+/// Fig. 6: MaMiC learns `task` sooner than HER, judged at `level` (issue 15: the first
+/// epoch at 0.8 on push_far, 0.5 on slide_far).
+fn faster(tasks: &Tasks, task: &str, level: f64) -> Claim {
     let claim = format!("mamic learns {task} faster than her");
     let rule = format!(
-        "every mamic seed reaches {LEARNT}, and sooner on average than her's (a her seed that never does counts as later)"
+        "every mamic seed reaches {level}, and sooner on average than her's (a her seed that never does counts as later)"
     );
     let (Some(her), Some(mamic)) = (group(tasks, task, Algo::Her), group(tasks, task, Algo::Mamic)) else {
         return not_measured("Fig. 6", claim, rule);
     };
-    let holds = mamic.all_learnt()
-        && match (her.all_learnt(), her.first_learnt_mean(), mamic.first_learnt_mean()) {
+    let all = |g: &Group| g.seeds_reaching(level) == g.seeds();
+    let holds = all(mamic)
+        && match (all(her), her.first_reaching_mean(level), mamic.first_reaching_mean(level)) {
             (true, Some(h), Some(m)) => m < h,
             _ => true,
         };
@@ -155,7 +160,7 @@ fn faster(tasks: &Tasks, task: &str) -> Claim {
         figure: "Fig. 6",
         claim,
         rule,
-        measured: format!("{}; {}", first_learnt_text(mamic), first_learnt_text(her)),
+        measured: format!("{}; {}", first_reaching_text(mamic, level), first_reaching_text(her, level)),
         verdict: verdict(holds),
         partial: her.any_partial() || mamic.any_partial(),
     }
@@ -272,9 +277,9 @@ pub fn claims(found: &Found, tasks: &Tasks) -> Vec<Claim> {
     claims.push(fails("Fig. 5", tasks, "receptor", Algo::Her));
     claims.push(fails("Fig. 5", tasks, "receptor", Algo::MicroG));
     claims.push(learns("Fig. 5", tasks, "receptor", &[Algo::Mamic], "solves"));
-    for task in ["push_far", "slide_far"] {
+    for (task, level) in [("push_far", FAST_ON_PUSH_FAR), ("slide_far", LEARNT)] {
         claims.push(learns("Fig. 6", tasks, task, &[Algo::Her, Algo::Mamic], "both learn"));
-        claims.push(faster(tasks, task));
+        claims.push(faster(tasks, task, level));
         claims.push(steadier(tasks, task));
     }
     claims

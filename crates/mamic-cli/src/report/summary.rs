@@ -44,23 +44,28 @@ impl Group<'_> {
         self.runs.len()
     }
 
-    /// Each seed's first epoch with test success >= [`LEARNT`], None where it never got there.
-    pub fn first_learnt(&self) -> Vec<Option<usize>> {
+    /// Each seed's first epoch with test success >= `level`, None where it never got there.
+    pub fn first_reaching(&self, level: f64) -> Vec<Option<usize>> {
         self.runs
             .iter()
-            .map(|r| r.rows.iter().find(|row| row.test_success >= LEARNT).map(|row| row.epoch))
+            .map(|r| r.rows.iter().find(|row| row.test_success >= level).map(|row| row.epoch))
             .collect()
     }
 
-    /// The mean first epoch at [`LEARNT`] over the seeds that got there.
-    pub fn first_learnt_mean(&self) -> Option<f64> {
-        let reached: Vec<f64> = self.first_learnt().into_iter().flatten().map(|e| e as f64).collect();
+    /// The mean first epoch at `level` over the seeds that got there.
+    pub fn first_reaching_mean(&self, level: f64) -> Option<f64> {
+        let reached: Vec<f64> = self.first_reaching(level).into_iter().flatten().map(|e| e as f64).collect();
         Spread::of(&reached).map(|s| s.mean)
+    }
+
+    /// How many seeds reached `level`.
+    pub fn seeds_reaching(&self, level: f64) -> usize {
+        self.first_reaching(level).iter().filter(|e| e.is_some()).count()
     }
 
     /// How many seeds reached [`LEARNT`].
     pub fn seeds_learnt(&self) -> usize {
-        self.first_learnt().iter().filter(|e| e.is_some()).count()
+        self.seeds_reaching(LEARNT)
     }
 
     pub fn all_learnt(&self) -> bool {
@@ -152,7 +157,7 @@ pub fn results_table(tasks: &BTreeMap<String, Vec<Group>>) -> String {
     for groups in tasks.values() {
         for g in groups {
             let reached = g.seeds_learnt();
-            let first = match g.first_learnt_mean() {
+            let first = match g.first_reaching_mean(LEARNT) {
                 Some(mean) => format!("{mean:.1} ({reached} of {})", g.seeds()),
                 None => format!("never (0 of {})", g.seeds()),
             };
