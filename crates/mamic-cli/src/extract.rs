@@ -542,8 +542,9 @@ fn signals_csv(demos: &[Trajectory], rows: &[&Extraction]) -> String {
                 csv,
                 "{},{state},{:.6e},{:.6e},{:.6},{}",
                 t.seed,
-                -e.r_dense[state],
-                -e.r_grad[state],
+                // 0 - x, not -x: a zero gradient is written 0, not -0.
+                0.0 - e.r_dense[state],
+                0.0 - e.r_grad[state],
                 e.p[state],
                 u8::from(peaks.contains(&state))
             );

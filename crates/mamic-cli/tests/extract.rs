@@ -194,7 +194,7 @@ fn extract_writes_f_the_tables_and_the_figure() {
         .any(|p| p == red));
 
     // Its numbers: three demonstrations' states in order, at most K = 2 chosen peaks in
-    // each (and some in all), the ratio in [0, 1], the dense reward at most 0.
+    // each (and some in the file), the ratio in [0, 1], the dense reward at most 0.
     let (header, rows) = csv(&dir.join(SIGNALS_FILE));
     assert_eq!(
         header,

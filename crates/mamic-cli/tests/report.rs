@@ -78,7 +78,8 @@ const RECEPTOR_MAMIC: [f64; 4] = [0.0, 0.1, 0.3, 0.45];
 const MAMIC_STAGES: [usize; 4] = [1, 2, 2, 3];
 const MAMIC_TRAIN: [f64; 4] = [0.4, 0.1, 0.7, 0.2];
 const MAMIC_ALPHA: [f64; 4] = [0.0, 0.0, 0.1, 0.0];
-const MAMIC_REACHED: [[f64; 2]; 4] = [[0.5, 0.0], [1.0, 0.2], [1.0, 0.6], [1.0, 0.9]];
+/// NaN: the first epoch's test measured no sub-goal 1 (as the learner writes it).
+const MAMIC_REACHED: [[f64; 2]; 4] = [[f64::NAN, 0.0], [1.0, 0.2], [1.0, 0.6], [1.0, 0.9]];
 const PUSH_FAR_HER: [[f64; 6]; 2] = [[0.1, 0.3, 0.6, 0.7, 0.5, 0.8], [0.0, 0.1, 0.2, 0.3, 0.4, 0.55]];
 const PUSH_FAR_MAMIC: [[f64; 6]; 2] = [[0.2, 0.5, 0.7, 0.8, 0.9, 0.9], [0.3, 0.6, 0.8, 0.9, 0.85, 0.95]];
 
@@ -288,13 +289,16 @@ fn the_report_of_a_fixture_has_the_values_computed_from_its_numbers() {
     // The stages of the MaMiC run: each a line with its epochs, its goal's share of test
     // episodes at the stage's first and last epoch, and training success and alpha at its
     // last epoch.
-    let stage_lines: Vec<Vec<String>> = page
+    // Only the MaMiC run has stages: the section's lines are its three.
+    let section = page.split("## The stages of MaMiC runs\n\n").nth(1).unwrap().split("\n## ").next().unwrap();
+    let stage_lines: Vec<Vec<String>> = section
         .lines()
-        .filter(|l| l.starts_with("| receptor-mamic-seed0 | "))
-        .skip(1)
+        .skip(2)
         .map(|l| l.trim_matches('|').split('|').map(|c| c.trim().to_string()).collect())
         .collect();
-    assert_eq!(stage_lines.len(), 3, "{page}");
+    assert_eq!(stage_lines.len(), 3, "{section}");
+    assert!(stage_lines.iter().all(|cells| cells[0] == "receptor-mamic-seed0"), "{section}");
+    let share = |v: f64| if v.is_nan() { "-".to_string() } else { format!("{v:.2}") };
     for (stage, (first, last)) in [(1usize, (0, 0)), (2, (1, 2)), (3, (3, 3))] {
         let cells = &stage_lines[stage - 1];
         let reached = |i: usize| if stage <= 2 { MAMIC_REACHED[i][stage - 1] } else { RECEPTOR_MAMIC[i] };
@@ -302,12 +306,10 @@ fn the_report_of_a_fixture_has_the_values_computed_from_its_numbers() {
         assert_eq!(cells[2], if stage <= 2 { format!("sub-goal {stage}") } else { "the task's goal".into() });
         let epochs = if first == last { format!("{}", first + 1) } else { format!("{}-{}", first + 1, last + 1) };
         assert_eq!(cells[3], epochs);
-        assert_eq!(cells[4], format!("{:.2} / {:.2}", reached(first), reached(last)));
+        assert_eq!(cells[4], format!("{} / {}", share(reached(first)), share(reached(last))));
         assert_eq!(cells[5], format!("{:.2}", MAMIC_TRAIN[last]));
         assert_eq!(cells[6], format!("{:.1}", MAMIC_ALPHA[last]));
-        assert!(MAMIC_STAGES[first..=last].iter().all(|&s| s == stage));
     }
-    assert!(!page.contains("| push_far-her-seed0 | 1 |"), "runs without stages have no stage lines");
 
     // The variant is its own task.
     assert_eq!(row(&page, "pick_and_place-air", "micro-g")[4], "2.0 (1 of 1)");
@@ -440,7 +442,15 @@ fn bad_inputs_are_refused_naming_the_file_the_line_and_the_field() {
     ]));
     assert!(err.contains("two runs named push-her-seed0"), "{err}");
 
-    // Extraction tables: a state out of order, a space that is none of F's.
+    // A stage that is no stage number.
+    let stage0 = "epoch,test_success,stage\n1,0.1,0\n";
+    std::fs::write(bad.join("push-her-seed0.csv"), stage0).unwrap();
+    let err = refused(&report(&bad));
+    assert!(err.contains("push-her-seed0.csv: line 2: stage 0 is not a stage number"), "{err}");
+    std::fs::write(bad.join("push-her-seed0.csv"), metrics_csv(&[0.1], 10.0)).unwrap();
+
+    // Extraction tables: a peak flag that is neither 0 nor 1, a state out of order, a
+    // space that is none of F's, two tables of one kind for one scene.
     let tables = root.join("tables");
     std::fs::create_dir_all(&tables).unwrap();
     std::fs::write(
@@ -450,6 +460,13 @@ fn bad_inputs_are_refused_naming_the_file_the_line_and_the_field() {
     .unwrap();
     let err = refused(&report(&tables));
     assert!(err.contains("push-fig4_signals.csv: line 3: state 2 of demonstration 0 where 1 was due"), "{err}");
+    std::fs::write(
+        tables.join("push-fig4_signals.csv"),
+        "demo_seed,state,dense_reward,reward_gradient,gradient_ratio,chosen_peak\n0,0,-0.1,0,0,2\n",
+    )
+    .unwrap();
+    let err = refused(&report(&tables));
+    assert!(err.contains("push-fig4_signals.csv: line 2: `chosen_peak` is 2, not 0 or 1"), "{err}");
     std::fs::remove_file(tables.join("push-fig4_signals.csv")).unwrap();
     std::fs::write(
         tables.join("push-subgoal_stats.csv"),
@@ -458,6 +475,13 @@ fn bad_inputs_are_refused_naming_the_file_the_line_and_the_field() {
     .unwrap();
     let err = refused(&report(&tables));
     assert!(err.contains("push-subgoal_stats.csv: line 2: f_space \"elbow\" is neither gripper nor object"), "{err}");
+    let stats = "subgoal,f_space,found_share,gripper_share,object_share\n1,gripper,1.0,0.5,0.5\n";
+    std::fs::write(tables.join("push-subgoal_stats.csv"), stats).unwrap();
+    let elsewhere = root.join("elsewhere");
+    std::fs::create_dir_all(&elsewhere).unwrap();
+    std::fs::write(elsewhere.join("push-subgoal_stats.csv"), stats).unwrap();
+    let err = refused(&mamic(&["report", tables.to_str().unwrap(), elsewhere.to_str().unwrap(), "-o", out.to_str().unwrap()]));
+    assert!(err.contains("two tables of this kind for scene push"), "{err}");
 
     let err = refused(&report(&root.join("nowhere")));
     assert!(err.contains("nowhere: no such file or folder"), "{err}");

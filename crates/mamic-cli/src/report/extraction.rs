@@ -135,6 +135,9 @@ pub fn read_subgoal_stats(path: &Path, scene: &str) -> Result<SubgoalStats> {
         };
         subgoals.push(SubgoalRow { space, found: csv.field(path, line, 2, names[2])?, in_space });
     }
+    if subgoals.is_empty() {
+        bail!("{}: no sub-goal lines (1, 2, ...)", path.display());
+    }
     Ok(SubgoalStats { scene: scene.to_string(), source: path.to_path_buf(), subgoals, receptor_share })
 }
 
@@ -146,6 +149,9 @@ pub fn read_signals(path: &Path, scene: &str) -> Result<Signals> {
         let seed: u64 = csv.field(path, line, 0, names[0])?;
         let state: usize = csv.field(path, line, 1, names[1])?;
         if demos.last().is_none_or(|d| d.seed != seed) {
+            if demos.iter().any(|d| d.seed == seed) {
+                bail!("{}: line {}: demonstration {seed} again, after another one", path.display(), line.0);
+            }
             demos.push(DemoSignals { seed, signals: Default::default(), peaks: Vec::new() });
         }
         let demo = demos.last_mut().expect("pushed above");
@@ -153,11 +159,16 @@ pub fn read_signals(path: &Path, scene: &str) -> Result<Signals> {
             bail!("{}: line {}: state {state} of demonstration {seed} where {} was due", path.display(), line.0, demo.signals[0].len());
         }
         for (k, signal) in demo.signals.iter_mut().enumerate() {
-            signal.push(csv.field(path, line, 2 + k, names[2 + k])?);
+            let value: f64 = csv.field(path, line, 2 + k, names[2 + k])?;
+            if !value.is_finite() {
+                bail!("{}: line {}: `{}` is {value}, not a finite number", path.display(), line.0, names[2 + k]);
+            }
+            signal.push(value);
         }
-        let peak: u8 = csv.field(path, line, 5, names[5])?;
-        if peak == 1 {
-            demo.peaks.push(state);
+        match csv.field::<u8>(path, line, 5, names[5])? {
+            0 => {}
+            1 => demo.peaks.push(state),
+            other => bail!("{}: line {}: `chosen_peak` is {other}, not 0 or 1", path.display(), line.0),
         }
     }
     if demos.is_empty() {
@@ -184,8 +195,8 @@ pub fn extraction_table(errors: &[ExtractionError], stats: &[SubgoalStats]) -> S
         let error = errors.iter().find(|e| e.scene == scene);
         let k = stat
             .map(|s| s.subgoals.len())
-            .or_else(|| error.and_then(|e| e.most()).map(|m| m.2.len()))
-            .filter(|&k| k > 0);
+            .filter(|&k| k > 0)
+            .or_else(|| error.and_then(|e| e.most()).map(|m| m.2.len()).filter(|&k| k > 0));
         let found = stat.map_or("-".into(), |st| {
             st.subgoals
                 .iter()
@@ -194,7 +205,7 @@ pub fn extraction_table(errors: &[ExtractionError], stats: &[SubgoalStats]) -> S
                 .collect::<Vec<_>>()
                 .join("; ")
         });
-        let receptor = stat.and_then(|s| s.receptor_share).map_or(String::new(), |r| format!("{:.1} %", 100.0 * r));
+        let receptor = stat.and_then(|s| s.receptor_share).map_or("-".into(), |r| format!("{:.1} %", 100.0 * r));
         let (held_out, ratio) = match error.and_then(|e| Some((e, e.most()?))) {
             None => ("-".to_string(), "-".to_string()),
             Some((e, (n, most, most_each))) => {

@@ -10,7 +10,7 @@ pub const CONVERGED: f64 = 0.9;
 /// The per-run table's "last epochs" window.
 pub const LAST_EPOCHS: usize = 10;
 
-/// `epoch 17 (41 min)`: the first epoch at or above `level`, with the wall-clock there
+/// `17 (41 min)`: the first epoch at or above `level`, with the wall-clock there
 /// where the metrics have it; `never`.
 fn first_at(run: &Run, level: f64) -> String {
     match run.rows.iter().find(|r| r.test_success >= level) {
@@ -107,7 +107,7 @@ pub fn stages_table(runs: &[Run]) -> Option<String> {
             let k = stage.rows[0].subgoals_reached.len();
             let reached = |row: &EpochRow| {
                 if stage.number <= k {
-                    row.subgoals_reached.get(stage.number - 1).copied()
+                    row.subgoals_reached[stage.number - 1]
                 } else {
                     Some(row.test_success)
                 }

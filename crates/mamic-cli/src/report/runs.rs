@@ -99,8 +99,8 @@ pub struct EpochRow {
     /// The MaMiC stage the epoch trained in (1-based).
     pub stage: Option<usize>,
     /// The share of the epoch's test episodes that reached sub-goal k (`subgoal_<k>`, k
-    /// from 1), for a MaMiC run.
-    pub subgoals_reached: Vec<f64>,
+    /// from 1), for a MaMiC run (None where the epoch had no test: NaN in the file).
+    pub subgoals_reached: Vec<Option<f64>>,
 }
 
 /// A run as read.
@@ -178,8 +178,8 @@ fn walk(path: &Path, each: &mut dyn FnMut(&Path) -> Result<()>) -> Result<()> {
     }
 }
 
-/// The extraction's tables found so far, by scene (a later file of a scene replaces an
-/// earlier one, as inputs are walked in order).
+/// The extraction's tables found so far, by scene (two of one kind for one scene are
+/// refused, as two runs of one name are).
 #[derive(Default)]
 struct Tables {
     errors: BTreeMap<String, ExtractionError>,
@@ -198,16 +198,16 @@ fn visit(
         (path.join(METRICS_FILE), path.join(CONFIG_FILE), file_name)
     } else if let Some(stem) = file_name.strip_suffix(".csv") {
         if let Some(scene) = stem.strip_suffix(extraction::F_ERROR) {
-            tables.errors.insert(scene.to_string(), extraction::read_f_error(path, scene)?);
-            return Ok(());
+            let table = extraction::read_f_error(path, scene)?;
+            return insert_once(&mut tables.errors, scene, table, path, |t| &t.source);
         }
         if let Some(scene) = stem.strip_suffix(extraction::SUBGOAL_STATS) {
-            tables.stats.insert(scene.to_string(), extraction::read_subgoal_stats(path, scene)?);
-            return Ok(());
+            let table = extraction::read_subgoal_stats(path, scene)?;
+            return insert_once(&mut tables.stats, scene, table, path, |t| &t.source);
         }
         if let Some(scene) = stem.strip_suffix(extraction::SIGNALS) {
-            tables.signals.insert(scene.to_string(), extraction::read_signals(path, scene)?);
-            return Ok(());
+            let table = extraction::read_signals(path, scene)?;
+            return insert_once(&mut tables.signals, scene, table, path, |t| &t.source);
         }
         (path.to_path_buf(), path.with_extension("toml"), stem)
     } else {
@@ -241,6 +241,25 @@ fn visit(
         );
     }
     runs.insert(run_name, run);
+    Ok(())
+}
+
+/// Keeps a scene's table, refusing a second one of the same kind.
+fn insert_once<T>(
+    tables: &mut BTreeMap<String, T>,
+    scene: &str,
+    table: T,
+    path: &Path,
+    source: impl Fn(&T) -> &PathBuf,
+) -> Result<()> {
+    if let Some(other) = tables.get(scene) {
+        bail!(
+            "two tables of this kind for scene {scene}: {} and {}; give the report one of them",
+            source(other).display(),
+            path.display()
+        );
+    }
+    tables.insert(scene.to_string(), table);
     Ok(())
 }
 
@@ -318,25 +337,31 @@ pub fn read_metrics(path: &Path) -> Result<Vec<EpochRow>> {
     // subgoal_1, subgoal_2, ... while the header has them.
     let subgoals: Vec<(usize, String)> =
         (1..).map_while(|k| optional(&format!("subgoal_{k}"))).collect();
-    let number = |line: &(usize, Vec<String>), column: &Option<(usize, String)>| -> Result<Option<f64>> {
+    // A number of an optional column; NaN (the learner's "none") reads as None.
+    let number = |line: &(usize, Vec<String>), column: Option<&(usize, String)>| -> Result<Option<f64>> {
         column
-            .as_ref()
             .map(|(c, name)| Csv::parse::<f64>(path, line, *c, name))
             .transpose()
             .map(|v| v.filter(|x| !x.is_nan()))
     };
     let mut rows = Vec::with_capacity(csv.lines.len());
     for line in &csv.lines {
+        // A stage is a whole number from 1; NaN (no stage) reads as none.
+        let stage_number = match number(line, stage.as_ref())? {
+            None => None,
+            Some(v) if v >= 1.0 && v.fract() == 0.0 => Some(v as usize),
+            Some(v) => bail!("{}: line {}: stage {v} is not a stage number (1, 2, ...)", path.display(), line.0),
+        };
         let row = EpochRow {
             epoch: csv.field(path, line, 0, names[0])?,
             test_success: csv.field(path, line, 1, names[1])?,
-            wall_seconds: number(line, &wall)?,
-            train_success: number(line, &train)?,
-            alpha: number(line, &alpha)?,
-            stage: stage.as_ref().map(|(c, name)| Csv::parse(path, line, *c, name)).transpose()?,
+            wall_seconds: number(line, wall.as_ref())?,
+            train_success: number(line, train.as_ref())?,
+            alpha: number(line, alpha.as_ref())?,
+            stage: stage_number,
             subgoals_reached: subgoals
                 .iter()
-                .map(|(c, name)| Csv::parse(path, line, *c, name))
+                .map(|column| number(line, Some(column)))
                 .collect::<Result<_>>()?,
         };
         if row.epoch != rows.len() + 1 {
