@@ -206,7 +206,7 @@ pub fn extraction_table(errors: &[ExtractionError], stats: &[SubgoalStats]) -> S
                 .join("; ")
         });
         let receptor = stat.and_then(|s| s.receptor_share).map_or("-".into(), |r| format!("{:.1} %", 100.0 * r));
-        let (held_out, ratio) = match error.and_then(|e| Some((e, e.most()?))) {
+        let (error_cell, ratio) = match error.and_then(|e| Some((e, e.most()?))) {
             None => ("-".to_string(), "-".to_string()),
             Some((e, (n, most, most_each))) => {
                 let at_200 = e.at(200).filter(|_| *n > 200);
@@ -233,7 +233,7 @@ pub fn extraction_table(errors: &[ExtractionError], stats: &[SubgoalStats]) -> S
         };
         let _ = writeln!(
             s,
-            "| {scene} | {} | {found} | {receptor} | {held_out} | {ratio} |",
+            "| {scene} | {} | {found} | {receptor} | {error_cell} | {ratio} |",
             k.map_or("-".into(), |k| k.to_string())
         );
     }

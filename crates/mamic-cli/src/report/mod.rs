@@ -55,7 +55,7 @@ pub fn report_verb(args: ReportArgs) -> Result<()> {
         args.inputs
     };
     let found = runs::find(&inputs)?;
-    let tables = found.extraction.len() + found.subgoal_stats.len() + found.signals.len();
+    let tables = found.extraction_tables();
     if found.runs.is_empty() && tables == 0 {
         bail!(
             "no runs or extraction tables under {}",
@@ -135,7 +135,7 @@ fn write_report(inputs: &[PathBuf], found: &runs::Found, out: &Path) -> Result<V
         page.push_str(&table);
         page.push('\n');
     }
-    if !(found.extraction.is_empty() && found.subgoal_stats.is_empty() && found.signals.is_empty()) {
+    if found.extraction_tables() > 0 {
         page.push_str("## Sub-goal extraction (Fig. 4)\n\n");
         if !(found.extraction.is_empty() && found.subgoal_stats.is_empty()) {
             page.push_str(&extraction::extraction_table(&found.extraction, &found.subgoal_stats));

@@ -13,7 +13,7 @@ pub const LAST_EPOCHS: usize = 10;
 /// `17 (41 min)`: the first epoch at or above `level`, with the wall-clock there
 /// where the metrics have it; `never`.
 fn first_at(run: &Run, level: f64) -> String {
-    match run.rows.iter().find(|r| r.test_success >= level) {
+    match run.first_reaching(level) {
         None => "never".into(),
         Some(EpochRow { epoch, wall_seconds: Some(wall), .. }) => {
             format!("{epoch} ({})", duration_text(*wall))
@@ -24,7 +24,7 @@ fn first_at(run: &Run, level: f64) -> String {
 
 /// `1.00 (epoch 25)`: the best test success and the first epoch that had it.
 fn best(run: &Run) -> String {
-    let top = run.rows.iter().map(|r| r.test_success).fold(0.0, f64::max);
+    let top = run.best();
     let at = run.rows.iter().find(|r| r.test_success == top).map_or(0, |r| r.epoch);
     format!("{top:.2} (epoch {at})")
 }

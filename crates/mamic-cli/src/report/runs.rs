@@ -119,6 +119,16 @@ impl Run {
         self.rows.last().map_or(0, |r| r.epoch)
     }
 
+    /// The first epoch with test success >= `level`, None where it never got there.
+    pub fn first_reaching(&self, level: f64) -> Option<&EpochRow> {
+        self.rows.iter().find(|row| row.test_success >= level)
+    }
+
+    /// The best test success over its epochs.
+    pub fn best(&self) -> f64 {
+        self.rows.iter().map(|row| row.test_success).fold(0.0, f64::max)
+    }
+
     /// Stopped before its budget (unknown budgets count as finished).
     pub fn is_partial(&self) -> bool {
         self.budget.is_some_and(|b| self.epochs() < b)
@@ -138,6 +148,13 @@ pub struct Found {
     pub signals: Vec<Signals>,
     /// CSV files and folders that are neither (with the reason), for the user to see.
     pub ignored: Vec<(PathBuf, String)>,
+}
+
+impl Found {
+    /// How many extraction tables (of every kind) were read.
+    pub fn extraction_tables(&self) -> usize {
+        self.extraction.len() + self.subgoal_stats.len() + self.signals.len()
+    }
 }
 
 /// Walks every input (a run directory, a folder of runs or CSVs, or one CSV file) in

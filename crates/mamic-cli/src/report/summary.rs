@@ -48,7 +48,7 @@ impl Group<'_> {
     pub fn first_reaching(&self, level: f64) -> Vec<Option<usize>> {
         self.runs
             .iter()
-            .map(|r| r.rows.iter().find(|row| row.test_success >= level).map(|row| row.epoch))
+            .map(|r| r.first_reaching(level).map(|row| row.epoch))
             .collect()
     }
 
@@ -75,7 +75,7 @@ impl Group<'_> {
     pub fn best(&self) -> Vec<f64> {
         self.runs
             .iter()
-            .map(|r| r.rows.iter().map(|row| row.test_success).fold(0.0, f64::max))
+            .map(|r| r.best())
             .collect()
     }
 
