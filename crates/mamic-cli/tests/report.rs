@@ -72,6 +72,9 @@ fn run_dir(root: &Path, name: &str, success: &[f64], budget: usize) {
 }
 
 const RECEPTOR_HER: [[f64; 5]; 2] = [[0.0, 0.05, 0.1, 0.15, 0.1], [0.0, 0.0, 0.05, 0.05, 0.0]];
+/// A third her seed at 2 of its 5 epochs: its last success (0.6) is no final one, so it
+/// is set aside rather than counted as a seed that did not fail.
+const RECEPTOR_HER_UNFINISHED: [f64; 2] = [0.0, 0.6];
 const RECEPTOR_MAMIC: [f64; 4] = [0.0, 0.1, 0.3, 0.45];
 /// receptor-mamic-seed0's stages by epoch, its training success, alpha and the test
 /// episodes' share reaching sub-goals 1 and 2.
@@ -83,13 +86,15 @@ const MAMIC_REACHED: [[f64; 2]; 4] = [[f64::NAN, 0.0], [1.0, 0.2], [1.0, 0.6], [
 const PUSH_FAR_HER: [[f64; 6]; 2] = [[0.1, 0.3, 0.6, 0.7, 0.5, 0.8], [0.0, 0.1, 0.2, 0.3, 0.4, 0.55]];
 const PUSH_FAR_MAMIC: [[f64; 6]; 2] = [[0.2, 0.5, 0.7, 0.8, 0.9, 0.9], [0.3, 0.6, 0.8, 0.9, 0.85, 0.95]];
 
-/// The fixture: run directories of receptor (one partial), CSVs of push_far and of
+/// The fixture: run directories of receptor (her with a third seed unfinished beside two
+/// finished, mamic's one seed unfinished), CSVs of push_far and of
 /// pick-and-place with air goals, extraction tables, and a CSV whose name is no run's.
 fn fixture(root: &Path) -> (PathBuf, PathBuf, PathBuf) {
     let runs = root.join("runs");
     for (seed, s) in RECEPTOR_HER.iter().enumerate() {
         run_dir(&runs, &format!("receptor-her-seed{seed}"), s, 5);
     }
+    run_dir(&runs, "receptor-her-seed2", &RECEPTOR_HER_UNFINISHED, 5);
     run_dir(&runs, "receptor-mamic-seed0", &RECEPTOR_MAMIC, 8);
     let epochs: Vec<MamicEpoch> = (0..4)
         .map(|i| MamicEpoch {
@@ -227,16 +232,17 @@ fn the_report_of_a_fixture_has_the_values_computed_from_its_numbers() {
         "-o",
         out.to_str().unwrap(),
     ]));
-    assert!(text.contains("8 runs, 4 extraction tables"), "{text}");
+    assert!(text.contains("9 runs, 4 extraction tables"), "{text}");
     assert!(text.contains("push-her-seed0-hostB.csv"), "the unread file is named: {text}");
     let page = std::fs::read_to_string(out.join("results.md")).unwrap();
 
-    // receptor, her: 2 seeds, 5 epochs, never at 0.5, every seed failed.
+    // receptor, her: 2 seeds, 5 epochs, never at 0.5, every seed failed; the third seed,
+    // 2 epochs into its 5, is counted apart and in none of the numbers.
     let her: Vec<&[f64]> = RECEPTOR_HER.iter().map(|s| &s[..]).collect();
     let best: Vec<f64> = her.iter().map(|s| s.iter().copied().fold(0.0, f64::max)).collect();
     let last: Vec<f64> = her.iter().map(|s| *s.last().unwrap()).collect();
     let cells = row(&page, "receptor", "her");
-    assert_eq!(cells[2], "2");
+    assert_eq!(cells[2], "2 (+1 unfinished)");
     assert_eq!(cells[3], "5");
     assert_eq!(cells[4], "never (0 of 2)");
     assert_eq!(cells[5], format!("{:.2} ± {:.2}", mean(&best), sd(&best)));
@@ -315,7 +321,9 @@ fn the_report_of_a_fixture_has_the_values_computed_from_its_numbers() {
     assert_eq!(row(&page, "pick_and_place-air", "micro-g")[4], "2.0 (1 of 1)");
 
     // The claims, by their rules.
+    // Judged on the two finished seeds (the unfinished one's 0.6 would have broken it).
     assert_eq!(claim(&page, "her fails receptor"), "**holds**");
+    assert!(page.contains("(2 seeds, 5 epochs; not judged: seed 2 at 2 of 5 epochs)"), "{page}");
     assert_eq!(claim(&page, "mamic solves receptor"), "does not hold so far");
     assert_eq!(claim(&page, "micro-g fails receptor"), "not measured");
     assert_eq!(claim(&page, "her and mamic both learn push_far"), "**holds**");
@@ -371,6 +379,7 @@ fn the_report_of_a_fixture_has_the_values_computed_from_its_numbers() {
     assert_eq!(with(&fig5, "polyline", ("class", "mean")), 2);
     assert_eq!(with(&fig5, "polyline", ("data-method", "mamic")), 1);
     assert_eq!(with(&fig5, "polyline", ("class", "seed")), 2, "her's two seeds; mamic has one");
+    assert_eq!(with(&fig5, "polyline", ("class", "unfinished")), 1, "her's third seed, dashed");
     assert_eq!(with(&fig5, "polygon", ("class", "band")), 1);
     let fig6 = svg_elements(&out.join("figures/fig6.svg"));
     assert_eq!(with(&fig6, "polyline", ("class", "seed")), 4);

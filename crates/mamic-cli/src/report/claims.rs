@@ -1,6 +1,7 @@
 //! The paper's claims, each judged by a stated rule on what the runs and the extraction
 //! measured here. A claim whose runs are missing is "not measured"; one judged on runs
-//! that stopped before their budget says "so far".
+//! that stopped before their budget (a method none of whose seeds has finished) says
+//! "so far". Unfinished seeds beside finished ones are named, not judged (`Group`).
 use super::runs::Found;
 use super::summary::{share_text, Group, Spread, FAILED_BELOW, LEARNT};
 use mamic_core::Algo;
@@ -59,16 +60,22 @@ fn group<'t, 'a>(tasks: &'t Tasks<'a>, task: &str, algo: Algo) -> Option<&'t Gro
     tasks.get(task)?.iter().find(|g| g.algo == algo)
 }
 
+/// `; not judged: seed 2 at 12 of 40 epochs` where a group set seeds aside, else empty.
+fn not_judged(g: &Group) -> String {
+    g.unfinished_text().map_or(String::new(), |text| format!("; not judged: {text}"))
+}
+
 /// `micro-g: final 0.03 ± 0.02, best 0.14 ± 0.01 (2 seeds, 29 of 50 epochs)`.
 fn measured(g: &Group) -> String {
     format!(
-        "{}: final {}, best {} ({} seed{}, {} epochs)",
+        "{}: final {}, best {} ({} seed{}, {} epochs{})",
         g.algo.name(),
         share_text(Spread::of(&g.last())),
         share_text(Spread::of(&g.best())),
         g.seeds(),
         if g.seeds() == 1 { "" } else { "s" },
-        g.epochs_text()
+        g.epochs_text(),
+        not_judged(g)
     )
 }
 
@@ -132,11 +139,12 @@ fn first_reaching_text(g: &Group, level: f64) -> String {
     let reached = g.seeds_reaching(level);
     match g.first_reaching_mean(level) {
         Some(mean) => format!(
-            "{}: {level} first at epoch {mean:.1} ({reached} of {} seeds)",
+            "{}: {level} first at epoch {mean:.1} ({reached} of {} seeds{})",
             g.algo.name(),
-            g.seeds()
+            g.seeds(),
+            not_judged(g)
         ),
-        None => format!("{}: never at {level} ({} seeds)", g.algo.name(), g.seeds()),
+        None => format!("{}: never at {level} ({} seeds{})", g.algo.name(), g.seeds(), not_judged(g)),
     }
 }
 

@@ -1,7 +1,9 @@
 //! The report's figures: test success against epochs, a panel per task, a colour per
 //! method, each method's mean over seeds (thick), the band between its lowest and
-//! highest seed, and every seed faint. Standalone SVG, so that a markdown page shows it
+//! highest seed, every seed faint, and dashed the seeds short of their budget that the
+//! mean leaves out (`summary::Group`). Standalone SVG, so that a markdown page shows it
 //! and a diff of the page's sources is readable.
+use super::runs::Run;
 use super::summary::Group;
 use mamic_core::metrics::{svg_begin, xml_escape as escape};
 use mamic_core::Algo;
@@ -118,7 +120,7 @@ pub fn figure_svg(title: &str, tasks: &[(&str, &[Group])]) -> String {
     }
     let _ = write!(
         s,
-        r##"<text x="12" y="62" font-size="10" fill="#555">thick: the mean over seeds; band: lowest to highest seed; faint: each seed</text>"##
+        r##"<text x="12" y="62" font-size="10" fill="#555">thick: the mean over seeds; band: lowest to highest seed; faint: each seed; dashed: a seed short of its budget, not in the mean</text>"##
     );
     for (k, (task, groups)) in tasks.iter().enumerate() {
         let (row, column) = (k / PANELS_PER_ROW, k % PANELS_PER_ROW);
@@ -145,8 +147,9 @@ fn tick_step(max_epoch: usize) -> usize {
 fn panel(s: &mut String, x0: f64, y0: f64, task: &str, groups: &[Group]) {
     let plot_w = PANEL_W - LEFT - RIGHT;
     let plot_h = PANEL_H - TOP - BOTTOM;
-    let budget = groups.iter().flat_map(|g| &g.runs).filter_map(|r| r.budget).max();
-    let longest = groups.iter().flat_map(|g| &g.runs).map(|r| r.epochs()).max().unwrap_or(1);
+    let every_run = || groups.iter().flat_map(|g| g.runs.iter().chain(&g.unfinished));
+    let budget = every_run().filter_map(|r| r.budget).max();
+    let longest = every_run().map(|r| r.epochs()).max().unwrap_or(1);
     let max_epoch = budget.unwrap_or(0).max(longest).max(1) as f64;
     let x = |epoch: f64| x0 + LEFT + plot_w * epoch / max_epoch;
     let y = |rate: f64| y0 + TOP + plot_h * (1.0 - rate.clamp(0.0, 1.0));
@@ -193,6 +196,11 @@ fn panel(s: &mut String, x0: f64, y0: f64, task: &str, groups: &[Group]) {
         sx = x0 + 14.0,
         sy = y0 + TOP + plot_h / 2.0
     );
+    let curve = |run: &Run| -> String {
+        let points: Vec<String> =
+            run.rows.iter().map(|r| format!("{:.1},{:.1}", x(r.epoch as f64), y(r.test_success))).collect();
+        points.join(" ")
+    };
     for g in groups {
         let c = colour(g.algo);
         let stats = per_epoch(g);
@@ -206,17 +214,19 @@ fn panel(s: &mut String, x0: f64, y0: f64, task: &str, groups: &[Group]) {
                 points.join(" ")
             );
             for run in &g.runs {
-                let points: Vec<String> = run
-                    .rows
-                    .iter()
-                    .map(|r| format!("{:.1},{:.1}", x(r.epoch as f64), y(r.test_success)))
-                    .collect();
                 let _ = write!(
                     s,
                     r#"<polyline class="seed" fill="none" stroke="{c}" stroke-opacity="0.35" stroke-width="1" points="{}"/>"#,
-                    points.join(" ")
+                    curve(run)
                 );
             }
+        }
+        for run in &g.unfinished {
+            let _ = write!(
+                s,
+                r#"<polyline class="unfinished" fill="none" stroke="{c}" stroke-opacity="0.5" stroke-width="1" stroke-dasharray="4 3" points="{}"/>"#,
+                curve(run)
+            );
         }
         let points: Vec<String> =
             stats.iter().map(|&(e, mean, _, _)| format!("{:.1},{:.1}", x(e as f64), y(mean))).collect();

@@ -85,7 +85,10 @@ fn write_report(inputs: &[PathBuf], found: &runs::Found, out: &Path) -> Result<V
          Test success is the share of an epoch's deterministic test episodes successful at their\n\
          last step. A seed has learnt a task at the first epoch with test success >= {}, and has\n\
          failed if its final success is < {}. Spreads are the sample standard deviation over\n\
-         seeds; `epochs` says `of B` where a run stopped before its budget B.\n\n",
+         seeds; `epochs` says `of B` where a run stopped before its budget B. A seed short of\n\
+         its budget beside seeds that finished theirs is left out of its method's numbers and\n\
+         verdicts (counted as unfinished, drawn dashed); a method none of whose seeds has\n\
+         finished is judged on them, \"so far\".\n\n",
         inputs.iter().map(|p| format!(" {}", p.display())).collect::<String>(),
         summary::LEARNT,
         summary::FAILED_BELOW,

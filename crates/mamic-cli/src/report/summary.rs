@@ -30,13 +30,21 @@ impl Spread {
 }
 
 /// One task's runs of one method.
+///
+/// Its numbers are those of the seeds that ran their whole budget. A seed that stopped
+/// short of it has no final success yet, and counting its last epoch as one would make
+/// a claim flip with every half-done run committed: such a seed is set aside in
+/// `unfinished` (drawn, listed, not judged). Only where no seed has finished are the
+/// unfinished ones judged, and then everything said of them says "so far".
 #[derive(Clone, Debug)]
 pub struct Group<'a> {
     /// The scene, with the variant if there is one.
     pub task: String,
     pub algo: Algo,
-    /// In seed order.
+    /// The seeds its numbers are of, in seed order.
     pub runs: Vec<&'a Run>,
+    /// Seeds short of their budget while other seeds finished theirs, in seed order.
+    pub unfinished: Vec<&'a Run>,
 }
 
 impl Group<'_> {
@@ -104,18 +112,47 @@ impl Group<'_> {
     /// The epochs the runs got to, `29` or `20-40`, with `of B` where a run stopped before
     /// its budget B.
     pub fn epochs_text(&self) -> String {
-        let done: Vec<usize> = self.runs.iter().map(|r| r.epochs()).collect();
-        let (lo, hi) = (done.iter().min().copied().unwrap_or(0), done.iter().max().copied().unwrap_or(0));
-        let mut text = if lo == hi { lo.to_string() } else { format!("{lo}-{hi}") };
-        if self.any_partial() {
-            let budget = self.runs.iter().filter_map(|r| r.budget).max().unwrap_or(hi);
-            text.push_str(&format!(" of {budget}"));
+        epochs_text(&self.runs)
+    }
+
+    /// The seeds column: `3`, or `2 (+1 unfinished)`.
+    pub fn seeds_text(&self) -> String {
+        match self.unfinished.len() {
+            0 => self.seeds().to_string(),
+            n => format!("{} (+{n} unfinished)", self.seeds()),
         }
-        text
+    }
+
+    /// The seeds set aside, with the epochs each got to: `seed 2 at 12 of 40 epochs`;
+    /// None where there are none.
+    pub fn unfinished_text(&self) -> Option<String> {
+        if self.unfinished.is_empty() {
+            return None;
+        }
+        let each: Vec<String> = self
+            .unfinished
+            .iter()
+            .map(|r| format!("seed {} at {} epochs", r.name.seed, epochs_text(&[r])))
+            .collect();
+        Some(each.join(", "))
     }
 }
 
-/// The runs grouped by task, then method (in `Algo::ALL` order), then seed.
+/// The epochs `runs` got to, `29` or `20-40`, with `of B` where one stopped before its
+/// budget B.
+fn epochs_text(runs: &[&Run]) -> String {
+    let done: Vec<usize> = runs.iter().map(|r| r.epochs()).collect();
+    let (lo, hi) = (done.iter().min().copied().unwrap_or(0), done.iter().max().copied().unwrap_or(0));
+    let mut text = if lo == hi { lo.to_string() } else { format!("{lo}-{hi}") };
+    if runs.iter().any(|r| r.is_partial()) {
+        let budget = runs.iter().filter_map(|r| r.budget).max().unwrap_or(hi);
+        text.push_str(&format!(" of {budget}"));
+    }
+    text
+}
+
+/// The runs grouped by task, then method (in `Algo::ALL` order), then seed; each group's
+/// unfinished seeds set aside where another seed finished (see [`Group`]).
 pub fn groups(runs: &[Run]) -> BTreeMap<String, Vec<Group<'_>>> {
     let mut by_key: BTreeMap<(String, Algo), Vec<&Run>> = BTreeMap::new();
     for run in runs {
@@ -124,7 +161,9 @@ pub fn groups(runs: &[Run]) -> BTreeMap<String, Vec<Group<'_>>> {
     let mut tasks: BTreeMap<String, Vec<Group>> = BTreeMap::new();
     for ((task, algo), mut runs) in by_key {
         runs.sort_by_key(|r| r.name.seed);
-        tasks.entry(task.clone()).or_default().push(Group { task, algo, runs });
+        let (finished, unfinished): (Vec<&Run>, Vec<&Run>) = runs.iter().partition(|r| !r.is_partial());
+        let (runs, unfinished) = if finished.is_empty() { (unfinished, Vec::new()) } else { (finished, unfinished) };
+        tasks.entry(task.clone()).or_default().push(Group { task, algo, runs, unfinished });
     }
     tasks
 }
@@ -165,7 +204,7 @@ pub fn results_table(tasks: &BTreeMap<String, Vec<Group>>) -> String {
                 "| {} | {} | {} | {} | {} | {} | {} | {:.0} % | {} |\n",
                 g.task,
                 g.algo.name(),
-                g.seeds(),
+                g.seeds_text(),
                 g.epochs_text(),
                 first,
                 share_text(Spread::of(&g.best())),
