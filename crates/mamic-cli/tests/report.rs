@@ -86,6 +86,11 @@ const MAMIC_REACHED: [[f64; 2]; 4] = [[f64::NAN, 0.0], [1.0, 0.2], [1.0, 0.6], [
 const PUSH_FAR_HER: [[f64; 6]; 2] = [[0.1, 0.3, 0.6, 0.7, 0.5, 0.8], [0.0, 0.1, 0.2, 0.3, 0.4, 0.55]];
 const PUSH_FAR_MAMIC: [[f64; 6]; 2] = [[0.2, 0.5, 0.7, 0.8, 0.9, 0.9], [0.3, 0.6, 0.8, 0.9, 0.85, 0.95]];
 
+/// pick-and-place with air goals: micro-g ahead of HER at the last epoch by 0.5 but at
+/// its best by 0.05 only, so it does not "beat" HER by the claim's margin of 0.1.
+const MICRO_AIR: [f64; 2] = [0.1, 0.6];
+const HER_AIR: [f64; 2] = [0.55, 0.1];
+
 /// The fixture: run directories of receptor (her with a third seed unfinished beside two
 /// finished, mamic's one seed unfinished), CSVs of push_far and of
 /// pick-and-place with air goals, extraction tables, and a CSV whose name is no run's.
@@ -112,7 +117,8 @@ fn fixture(root: &Path) -> (PathBuf, PathBuf, PathBuf) {
         std::fs::write(csvs.join(format!("push_far-her-seed{seed}.csv")), metrics_csv(her, 30.0)).unwrap();
         std::fs::write(csvs.join(format!("push_far-mamic-seed{seed}.csv")), metrics_csv(mamic, 90.0)).unwrap();
     }
-    std::fs::write(csvs.join("pick_and_place-micro-g-air-seed0.csv"), metrics_csv(&[0.1, 0.6], 30.0)).unwrap();
+    std::fs::write(csvs.join("pick_and_place-micro-g-air-seed0.csv"), metrics_csv(&MICRO_AIR, 30.0)).unwrap();
+    std::fs::write(csvs.join("pick_and_place-her-air-seed0.csv"), metrics_csv(&HER_AIR, 30.0)).unwrap();
     std::fs::write(csvs.join("push-her-seed0-hostB.csv"), metrics_csv(&[0.1], 30.0)).unwrap();
     let extraction = root.join("extraction");
     std::fs::create_dir_all(&extraction).unwrap();
@@ -232,7 +238,7 @@ fn the_report_of_a_fixture_has_the_values_computed_from_its_numbers() {
         "-o",
         out.to_str().unwrap(),
     ]));
-    assert!(text.contains("9 runs, 4 extraction tables"), "{text}");
+    assert!(text.contains("10 runs, 4 extraction tables"), "{text}");
     assert!(text.contains("push-her-seed0-hostB.csv"), "the unread file is named: {text}");
     let page = std::fs::read_to_string(out.join("results.md")).unwrap();
 
@@ -326,6 +332,15 @@ fn the_report_of_a_fixture_has_the_values_computed_from_its_numbers() {
     assert!(page.contains("(2 seeds, 5 epochs; not judged: seed 2 at 2 of 5 epochs)"), "{page}");
     assert_eq!(claim(&page, "mamic solves receptor"), "does not hold so far");
     assert_eq!(claim(&page, "micro-g fails receptor"), "not measured");
+    assert_eq!(claim(&page, "micro-g beats her on pick_and_place-air"), "**does not hold**");
+    // Where HER's best is 0.1 too, micro-g is ahead by 0.5 at both: it holds.
+    let ahead = root.join("ahead");
+    std::fs::create_dir_all(&ahead).unwrap();
+    std::fs::write(ahead.join("pick_and_place-micro-g-air-seed0.csv"), metrics_csv(&MICRO_AIR, 30.0)).unwrap();
+    std::fs::write(ahead.join("pick_and_place-her-air-seed0.csv"), metrics_csv(&[0.0, 0.1], 30.0)).unwrap();
+    ok(&mamic(&["report", ahead.to_str().unwrap(), "-o", root.join("ahead-out").to_str().unwrap()]));
+    let ahead_page = std::fs::read_to_string(root.join("ahead-out/results.md")).unwrap();
+    assert_eq!(claim(&ahead_page, "micro-g beats her on pick_and_place-air"), "**holds**");
     assert_eq!(claim(&page, "her and mamic both learn push_far"), "**holds**");
     // Judged at 0.8 on push_far (issue 15): every mamic seed gets there, her's second
     // never does (so counts as later).

@@ -21,6 +21,9 @@ const ABOUT_1000: usize = 900;
 const FAST_ON_PUSH_FAR: f64 = 0.8;
 /// DDPG alone "about 0": its best test success stays below this.
 const ABOUT_ZERO: f64 = 0.1;
+/// "micro beats HER": by at least this much in mean test success, 8 of an epoch's 80
+/// test episodes; less is within one seed's epoch-to-epoch noise on these tasks.
+const CLEARLY_AHEAD: f64 = 0.1;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Verdict {
@@ -131,6 +134,25 @@ fn learns(figure: &'static str, tasks: &Tasks, task: &str, algos: &[Algo], word:
         measured: found.iter().map(|g| measured(g)).collect::<Vec<_>>().join("; "),
         verdict: verdict(found.iter().all(|g| g.all_learnt())),
         partial: found.iter().any(|g| g.any_partial()),
+    }
+}
+
+/// Fig. 3: micro-g beats HER on `task`, ahead both at its best epoch and at the last.
+fn beats(tasks: &Tasks, task: &str) -> Claim {
+    let claim = format!("micro-g beats her on {task}");
+    let rule = format!("micro-g's mean best and mean final success each >= her's + {CLEARLY_AHEAD}");
+    let (Some(her), Some(micro)) = (group(tasks, task, Algo::Her), group(tasks, task, Algo::MicroG)) else {
+        return not_measured("Fig. 3", claim, rule);
+    };
+    let mean = |v: Vec<f64>| Spread::of(&v).map_or(0.0, |s| s.mean);
+    let ahead = |micro: Vec<f64>, her: Vec<f64>| mean(micro) >= mean(her) + CLEARLY_AHEAD;
+    Claim {
+        figure: "Fig. 3",
+        claim,
+        rule,
+        measured: format!("{}; {}", measured(micro), measured(her)),
+        verdict: verdict(ahead(micro.best(), her.best()) && ahead(micro.last(), her.last())),
+        partial: her.any_partial() || micro.any_partial(),
     }
 }
 
@@ -280,6 +302,7 @@ pub fn claims(found: &Found, tasks: &Tasks) -> Vec<Claim> {
         claims.push(fails("Fig. 3", tasks, task, Algo::Her));
         claims.push(learns("Fig. 3", tasks, task, &[Algo::MicroG], "learns"));
     }
+    claims.push(beats(tasks, "pick_and_place-air"));
     claims.push(ddpg_about_zero(tasks, &hard));
     claims.extend(extraction_claims(found));
     claims.push(fails("Fig. 5", tasks, "receptor", Algo::Her));
