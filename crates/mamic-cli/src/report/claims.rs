@@ -145,7 +145,9 @@ fn beats(tasks: &Tasks, task: &str) -> Claim {
         return not_measured("Fig. 3", claim, rule);
     };
     let mean = |v: Vec<f64>| Spread::of(&v).map_or(0.0, |s| s.mean);
-    let ahead = |micro: Vec<f64>, her: Vec<f64>| mean(micro) >= mean(her) + CLEARLY_AHEAD;
+    let ahead = |curriculum: Vec<f64>, baseline: Vec<f64>| {
+        mean(curriculum) >= mean(baseline) + CLEARLY_AHEAD
+    };
     Claim {
         figure: "Fig. 3",
         claim,
