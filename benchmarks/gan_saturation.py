@@ -6,7 +6,10 @@ squash, 1 - u^2, is near 0, so the generator can hardly move that coordinate any
 when alpha rises it cannot follow the desired goals there. This runs G (two ReLU layers,
 weights from the checkpoint's `curriculum.gan.generator.*` tensors) on 4096 noise draws
 z ~ U(0, 1)^4 and prints, per goal dimension, the share of draws with |u| > 0.99, the
-mean gradient factor 1 - u^2 and the mean |y|.
+mean gradient factor 1 - u^2 and the mean |y|. Then, for the curriculum's pool of
+achieved goals, the share lying within 1 mm of the box's floor (u_z = -1, which tanh
+only reaches as y goes to minus infinity) and below it (u_z < -1): the floor is taken as
+the lowest goal of the desired pool, the object's resting height in every object scene.
 
     python benchmarks/gan_saturation.py runs/fig3/POINT/checkpoint_latest.safetensors ...
 
@@ -22,23 +25,25 @@ from pathlib import Path
 import torch
 
 PREFIX = "curriculum.gan.generator."
+POOLS = "curriculum.pools."
 LAYERS = 3
 DRAWS = 4096
 
 
-def generator_tensors(path):
-    """The F32 tensors under PREFIX in the safetensors file at `path`, by name."""
+def checkpoint_tensors(path):
+    """G's F32 tensors (under PREFIX) and the curriculum's goal pools, by name."""
     data = Path(path).read_bytes()
     (header_len,) = struct.unpack("<Q", data[:8])
     header = json.loads(data[8 : 8 + header_len])
     base = 8 + header_len
     tensors = {}
     for name, entry in header.items():
-        if name.startswith(PREFIX) and entry["dtype"] == "F32":
+        dtype = {"F32": torch.float32, "F64": torch.float64}.get(entry.get("dtype"))
+        if name.startswith(PREFIX) or name.startswith(POOLS):
             start, end = entry["data_offsets"]
             raw = bytearray(data[base + start : base + end])
-            tensors[name] = torch.frombuffer(raw, dtype=torch.float32).reshape(entry["shape"])
-    if not tensors:
+            tensors[name] = torch.frombuffer(raw, dtype=dtype).reshape(entry["shape"])
+    if not any(name.startswith(PREFIX) for name in tensors):
         sys.exit(f"{path}: no tensors named {PREFIX}* (not a run with a goal GAN)")
     return tensors
 
@@ -49,7 +54,7 @@ def main(paths):
     generator = torch.Generator().manual_seed(0)
     noise = torch.rand(DRAWS, 4, generator=generator)
     for path in paths:
-        weights = generator_tensors(path)
+        weights = checkpoint_tensors(path)
         h = noise
         for layer in range(LAYERS):
             h = h @ weights[f"{PREFIX}{layer}.weight"].T + weights[f"{PREFIX}{layer}.bias"]
@@ -64,6 +69,15 @@ def main(paths):
             f"mean 1 - u^2 {[round(x, 3) for x in gradient]}, "
             f"mean |y| {[round(x, 2) for x in magnitude]}"
         )
+        achieved, desired = weights.get(POOLS + "achieved"), weights.get(POOLS + "desired")
+        if achieved is not None and desired is not None and achieved.shape[1] == 3:
+            floor = desired[:, 2].min()
+            on_floor = ((achieved[:, 2] - floor).abs() < 1e-3).double().mean().item()
+            below = (achieved[:, 2] < floor - 1e-3).double().mean().item()
+            print(
+                f"  achieved pool ({achieved.shape[0]} goals): {on_floor:.3f} within 1 mm "
+                f"of the floor z = {floor:.4f}, {below:.3f} below it"
+            )
 
 
 if __name__ == "__main__":
