@@ -13,39 +13,27 @@ the lowest goal of the desired pool, the object's resting height in every object
 
     python benchmarks/gan_saturation.py runs/fig3/POINT/checkpoint_latest.safetensors ...
 
-Needs only `torch` (the project's `.venv` has it after `bash scripts/setup-libtorch.sh`);
-the safetensors header is read by hand, so the `safetensors` package is not needed.
+Needs `torch` and `safetensors` (the project's `.venv` has both after
+`bash scripts/test.sh`).
 """
 
-import json
-import struct
 import sys
-from pathlib import Path
 
 import torch
+from safetensors.torch import load_file
 
 PREFIX = "curriculum.gan.generator."
 POOLS = "curriculum.pools."
-LAYERS = 3
 DRAWS = 4096
 
 
-def checkpoint_tensors(path):
-    """G's F32 tensors (under PREFIX) and the curriculum's goal pools, by name."""
-    data = Path(path).read_bytes()
-    (header_len,) = struct.unpack("<Q", data[:8])
-    header = json.loads(data[8 : 8 + header_len])
-    base = 8 + header_len
-    tensors = {}
-    for name, entry in header.items():
-        dtype = {"F32": torch.float32, "F64": torch.float64}.get(entry.get("dtype"))
-        if name.startswith(PREFIX) or name.startswith(POOLS):
-            start, end = entry["data_offsets"]
-            raw = bytearray(data[base + start : base + end])
-            tensors[name] = torch.frombuffer(raw, dtype=dtype).reshape(entry["shape"])
-    if not any(name.startswith(PREFIX) for name in tensors):
-        sys.exit(f"{path}: no tensors named {PREFIX}* (not a run with a goal GAN)")
-    return tensors
+def generator_layers(tensors):
+    """G's (weight, bias) pairs in order; their count comes from the checkpoint's names."""
+    layers = []
+    while f"{PREFIX}{len(layers)}.weight" in tensors:
+        i = len(layers)
+        layers.append((tensors[f"{PREFIX}{i}.weight"], tensors[f"{PREFIX}{i}.bias"]))
+    return layers
 
 
 def main(paths):
@@ -54,11 +42,14 @@ def main(paths):
     generator = torch.Generator().manual_seed(0)
     noise = torch.rand(DRAWS, 4, generator=generator)
     for path in paths:
-        weights = checkpoint_tensors(path)
+        tensors = load_file(path)
+        layers = generator_layers(tensors)
+        if not layers:
+            sys.exit(f"{path}: no tensors named {PREFIX}* (not a run with a goal GAN)")
         h = noise
-        for layer in range(LAYERS):
-            h = h @ weights[f"{PREFIX}{layer}.weight"].T + weights[f"{PREFIX}{layer}.bias"]
-            if layer < LAYERS - 1:
+        for i, (weight, bias) in enumerate(layers):
+            h = h @ weight.T + bias
+            if i < len(layers) - 1:
                 h = h.relu()
         u = h.tanh()
         saturated = (u.abs() > 0.99).float().mean(0).tolist()
@@ -69,7 +60,7 @@ def main(paths):
             f"mean 1 - u^2 {[round(x, 3) for x in gradient]}, "
             f"mean |y| {[round(x, 2) for x in magnitude]}"
         )
-        achieved, desired = weights.get(POOLS + "achieved"), weights.get(POOLS + "desired")
+        achieved, desired = tensors.get(POOLS + "achieved"), tensors.get(POOLS + "desired")
         if achieved is not None and desired is not None and achieved.shape[1] == 3:
             floor = desired[:, 2].min()
             on_floor = ((achieved[:, 2] - floor).abs() < 1e-3).double().mean().item()
