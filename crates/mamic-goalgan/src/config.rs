@@ -37,6 +37,10 @@ fn config_error(field: impl Into<String>, message: String) -> GoalGanError {
     }
 }
 
+/// The widest [`GoalGanConfig::margin`]: beyond it more than half of G's range along
+/// each axis lies outside the box, where its goals are clamped onto the faces.
+pub const MAX_MARGIN: f64 = 1.0;
+
 /// The goal GAN's settings: the `[curriculum]` section of a training config can carry
 /// them. Defaults are the MaMiC paper's: G two hidden layers of 128, D two of 256
 /// (ReLU), Adam with learning rate 0.001, batch 64, noise size 4; the paper leaves
@@ -61,6 +65,15 @@ pub struct GoalGanConfig {
     pub adam_beta1: f64,
     /// Rows of each batch: achieved goals, desired goals, and noise draws each.
     pub batch_size: usize,
+    /// How far G reaches beyond the box, as a share of each half-width: G's output is
+    /// squashed into the box widened by this on every side (g = mid + (1 + margin) half
+    /// tanh(y)), then clamped into the box. 0 (the paper's squash into the box itself)
+    /// puts a goal on a face, such as a block resting on the floor of pick-and-place's
+    /// box, at tanh's asymptote, which G only reaches as y goes to infinity, so it
+    /// saturates there and hardly moves when alpha rises (docs/benchmarks.md, "the goal
+    /// generator's tanh saturates"); with a margin a face is at |tanh| = 1 / (1 +
+    /// margin), reached at a finite y.
+    pub margin: f64,
 }
 
 impl Default for GoalGanConfig {
@@ -74,6 +87,7 @@ impl Default for GoalGanConfig {
             learning_rate: 1e-3,
             adam_beta1: 0.0,
             batch_size: 64,
+            margin: 0.0,
         }
     }
 }
@@ -132,6 +146,13 @@ impl GoalGanConfig {
                 format!("{beta1} is outside [0, 1)"),
             ));
         }
+        let margin = self.margin;
+        if !(0.0..=MAX_MARGIN).contains(&margin) {
+            return Err(config_error(
+                "margin",
+                format!("{margin} is outside [0, {MAX_MARGIN}]"),
+            ));
+        }
         Ok(())
     }
 
@@ -149,8 +170,9 @@ impl GoalGanConfig {
 }
 
 /// The box generated goals lie in: per dimension, `lo[i] < hi[i]`, both finite (e.g. a
-/// scene's feasible goal region). G's output is squashed into it, so every generated
-/// goal g has `lo[i] <= g[i] <= hi[i]`.
+/// scene's feasible goal region). G's output is squashed into it (widened by the
+/// config's margin) and clamped into it, so every generated goal g has
+/// `lo[i] <= g[i] <= hi[i]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "BoxBounds", into = "BoxBounds")]
 pub struct GoalBox {

@@ -10,11 +10,14 @@
 //!   over a batch of achieved goals g_a, a batch of desired goals g_d and a batch of noise;
 //! - G: mean_z (D(G(z)) - 1)^2 over a fresh batch of noise, after D's step.
 //!
-//! G's output y is squashed into the box: u = tanh(y) are the box's own coordinates
-//! ([-1, 1] per dimension), and the goal is g = mid + half u (clamped to [lo, hi],
-//! which only rounding at |u| = 1 can need). D scores goals in those coordinates too,
-//! real ones as u = (g - mid) / half: the GAN learns the same in any box, whatever its
-//! offset and scale (a scene's goals lie near x = 1.3 m in a box 0.3 m wide).
+//! G's output y is squashed into G's reach, the box widened by the config's `margin` on
+//! every side: u = tanh(y) are the reach's own coordinates ([-1, 1] per dimension), and
+//! the goal is g = mid + reach u, reach = (1 + margin) half, clamped into the box [lo,
+//! hi]. D scores goals in those coordinates too, real ones as u = (g - mid) / reach and
+//! G's before the clamp (so that G has a gradient beyond the faces): the GAN learns the
+//! same in any box, whatever its offset and scale (a scene's goals lie near x = 1.3 m in
+//! a box 0.3 m wide). With margin 0 a real goal on a face is at |u| = 1, tanh's
+//! asymptote; with a margin it is at 1 / (1 + margin).
 use crate::config::{GoalBox, GoalGanConfig, GoalGanError};
 use mamic_nn::checkpoint::{Checkpoint, CheckpointError};
 use mamic_nn::{Adam, Mlp};
@@ -71,9 +74,10 @@ pub struct GoalGan {
     discriminator_adam: Adam,
     /// Noise, batch rows (and, at construction, the initial weights).
     rng: Rng,
-    /// [1, goal_dim] each: the box's centre and half-widths, and its bounds.
+    /// [1, goal_dim] each: the box's centre, G's reach (half-widths widened by the
+    /// margin), and the box's bounds.
     mid: Tensor,
-    half: Tensor,
+    reach: Tensor,
     lo: Tensor,
     hi: Tensor,
     gemm_crate: bool,
@@ -93,7 +97,7 @@ impl GoalGan {
         let mut rng = Rng::new(seed);
         let generator = Mlp::new(&config.generator_sizes(dim), &mut rng, device);
         let discriminator = Mlp::new(&config.discriminator_sizes(dim), &mut rng, device);
-        let (mid, half, lo, hi) = box_tensors(&bounds, device);
+        let (mid, reach, lo, hi) = box_tensors(&bounds, config.margin, device);
         let adam = |net: &Mlp| {
             let mut adam = Adam::new(net.params(), config.learning_rate);
             adam.beta1 = config.adam_beta1;
@@ -109,7 +113,7 @@ impl GoalGan {
             discriminator,
             rng,
             mid,
-            half,
+            reach,
             lo,
             hi,
             gemm_crate: false,
@@ -357,15 +361,15 @@ impl GoalGan {
             .to_device(self.device)
     }
 
-    /// Goals [rows, goal_dim] in the box's coordinates (g - mid) / half.
+    /// Goals [rows, goal_dim] in the reach's coordinates (g - mid) / reach.
     fn to_box_coordinates(&self, goals: &Tensor) -> Tensor {
-        (goals - &self.mid) / &self.half
+        (goals - &self.mid) / &self.reach
     }
 
-    /// G's goals for noise `z`: mid + half tanh(G(z)), clamped to the box.
+    /// G's goals for noise `z`: mid + reach tanh(G(z)), clamped into the box.
     fn generate(&self, z: &Tensor) -> Tensor {
         let y = self.generator.forward(z);
-        (y.tanh() * &self.half + &self.mid)
+        (y.tanh() * &self.reach + &self.mid)
             .maximum(&self.lo)
             .minimum(&self.hi)
     }
@@ -396,8 +400,8 @@ impl GoalGan {
 
     /// Loads what `save_into` saved: networks, optimiser moments and steps, box and
     /// random state, so that sampling and training continue as the saved GAN's would.
-    /// The networks' shapes and the goal size must be this GAN's; its learning rate and
-    /// batch size stay this GAN's config's. On an error this GAN is unchanged.
+    /// The networks' shapes, the goal size and the margin must be this GAN's; its
+    /// learning rate and batch size stay this GAN's config's. On an error this GAN is unchanged.
     pub fn load_from(
         &mut self,
         checkpoint: &Checkpoint,
@@ -412,6 +416,17 @@ impl GoalGan {
                     "`{prefix}` holds a GAN over {}-dimensional goals; this one has {}",
                     meta.bounds.dim(),
                     self.goal_dim()
+                ),
+            });
+        }
+        // G's coordinates are those of its reach: a GAN saved with another margin would
+        // mean other goals here.
+        if meta.config.margin != self.config.margin {
+            return Err(CheckpointError {
+                path: path.into(),
+                message: format!(
+                    "`{prefix}` holds a GAN trained with margin {}; this one has margin {}",
+                    meta.config.margin, self.config.margin
                 ),
             });
         }
@@ -460,8 +475,9 @@ impl GoalGan {
     }
 }
 
-/// [1, dim] tensors of the box's centre, half-widths, lower and upper bounds.
-fn box_tensors(bounds: &GoalBox, device: Device) -> (Tensor, Tensor, Tensor, Tensor) {
+/// [1, dim] tensors of the box's centre, G's reach (its half-widths times 1 + margin),
+/// and its lower and upper bounds.
+fn box_tensors(bounds: &GoalBox, margin: f64, device: Device) -> (Tensor, Tensor, Tensor, Tensor) {
     let row = |values: Vec<f32>| {
         Tensor::from_slice(&values)
             .view([1, values.len() as i64])
@@ -472,12 +488,12 @@ fn box_tensors(bounds: &GoalBox, device: Device) -> (Tensor, Tensor, Tensor, Ten
         .clone()
         .map(|(&l, &h)| ((l as f64 + h as f64) / 2.0) as f32)
         .collect();
-    let half = pairs
-        .map(|(&l, &h)| ((h as f64 - l as f64) / 2.0) as f32)
+    let reach = pairs
+        .map(|(&l, &h)| ((h as f64 - l as f64) / 2.0 * (1.0 + margin)) as f32)
         .collect();
     (
         row(mid),
-        row(half),
+        row(reach),
         row(bounds.lo().to_vec()),
         row(bounds.hi().to_vec()),
     )

@@ -6,11 +6,12 @@
 //!   [`mamic_util::Rng`] for noise and batches. D minimises
 //!   E[(1 - alpha) (D(g_achieved) - 1)^2 + alpha (D(g_desired) - 1)^2] + E_z[D(G(z))^2],
 //!   G minimises E_z[(D(G(z)) - 1)^2], z ~ U(0, 1)^noise_size; G's output is squashed
-//!   into the caller's [`GoalBox`] (g = mid + half tanh(y)). alpha = 0 imitates the
-//!   achieved goals, alpha = 1 the desired ones. Training that meets a non-finite loss
-//!   stops before the step and says so ([`GoalGanError::NonFiniteLoss`]);
-//! - [`GoalGanConfig`]: the networks' sizes, learning rate, batch and noise size (serde,
-//!   defaults = the paper's), with [`GoalGanConfig::validate`];
+//!   into the caller's [`GoalBox`] widened by a margin (g = mid + (1 + margin) half
+//!   tanh(y)), then clamped into the box. alpha = 0 imitates the achieved goals,
+//!   alpha = 1 the desired ones. Training that meets a non-finite loss stops before the
+//!   step and says so ([`GoalGanError::NonFiniteLoss`]);
+//! - [`GoalGanConfig`]: the networks' sizes, learning rate, batch, noise size and margin
+//!   (serde, defaults = the paper's), with [`GoalGanConfig::validate`];
 //! - [`omega_alpha`]: OMEGA's automatic alpha (Pitis et al. 2020) from achieved and
 //!   desired goal samples, a density ratio by Gaussian kernel density estimates;
 //! - checkpoints of the whole state (both networks, both optimisers, the random state,

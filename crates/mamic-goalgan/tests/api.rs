@@ -140,6 +140,76 @@ fn generated_goals_stay_inside_the_box_even_when_the_targets_lie_outside() {
     let tensor = gan.sample_tensor(7);
     assert_eq!(tensor.size(), vec![7, 3]);
     assert!(gan.sample(0).is_empty());
+
+    // With a margin G reaches beyond the box and the clamp puts its goals on the faces:
+    // here, exactly on the upper corner.
+    let wide = GoalGanConfig {
+        margin: 0.25,
+        ..GoalGanConfig::default()
+    };
+    let mut gan = GoalGan::new(&wide, bounds.clone(), 4, Device::Cpu).unwrap();
+    assert!(inside(&gan.sample(500)));
+    gan.train(&[], &far, 1.0, 300).unwrap();
+    let goals = gan.sample(2000);
+    assert!(inside(&goals));
+    let on_corner = goals
+        .chunks_exact(3)
+        .filter(|g| (0..3).all(|i| g[i] == hi[i]))
+        .count();
+    assert!(on_corner > 1900, "{on_corner} of 2000 goals on hi");
+}
+
+#[test]
+fn a_margin_widens_g_s_reach_around_the_box_s_centre() {
+    // Before training, the same weights (same seed) give u = tanh(G(z)); goals are
+    // mid + reach u, so those inside the box scale by 1 + margin about the centre.
+    let (lo, hi) = (vec![1.0f32, 0.4, 0.42], vec![1.5f32, 1.1, 0.87]);
+    let bounds = GoalBox::new(lo.clone(), hi.clone()).unwrap();
+    let plain = GoalGan::new(&GoalGanConfig::default(), bounds.clone(), 8, Device::Cpu);
+    let wide = GoalGanConfig {
+        margin: 0.5,
+        ..GoalGanConfig::default()
+    };
+    let wide = GoalGan::new(&wide, bounds, 8, Device::Cpu);
+    let (plain, wide) = (plain.unwrap().sample(200), wide.unwrap().sample(200));
+    let mut compared = 0;
+    for (k, (p, w)) in plain.iter().zip(&wide).enumerate() {
+        let (l, h) = (lo[k % 3], hi[k % 3]);
+        let mid = (l + h) / 2.0;
+        let expected = mid + 1.5 * (p - mid);
+        if expected > l && expected < h {
+            assert!(
+                (w - expected).abs() < 1e-5 * (h - l),
+                "{w} against {expected}"
+            );
+            compared += 1;
+        } else {
+            assert!(*w == l || *w == h, "{w} outside the box is clamped onto it");
+        }
+    }
+    assert!(compared > 100, "only {compared} goals inside");
+}
+
+#[test]
+fn a_checkpoint_of_another_margin_is_refused() {
+    let mut checkpoint = Checkpoint::new();
+    gan(1).save_into(&mut checkpoint, "gan");
+    let wide = GoalGanConfig {
+        margin: 0.25,
+        ..GoalGanConfig::default()
+    };
+    let mut other = GoalGan::new(&wide, unit_box(3), 3, Device::Cpu).unwrap();
+    let before = bits(
+        &GoalGan::new(&wide, unit_box(3), 3, Device::Cpu)
+            .unwrap()
+            .sample(10),
+    );
+    let err = other
+        .load_from(&checkpoint, "gan", Path::new("x.safetensors"))
+        .unwrap_err();
+    assert!(err.message.contains("margin 0"), "{err}");
+    assert!(err.message.contains("margin 0.25"), "{err}");
+    assert_eq!(bits(&other.sample(10)), before);
 }
 
 /// The field an error names.
@@ -242,6 +312,30 @@ fn config_errors_name_the_field_and_its_value() {
             },
             "adam_beta1",
             "1",
+        ),
+        (
+            GoalGanConfig {
+                margin: -0.1,
+                ..defaults.clone()
+            },
+            "margin",
+            "-0.1",
+        ),
+        (
+            GoalGanConfig {
+                margin: 1.5,
+                ..defaults.clone()
+            },
+            "margin",
+            "1.5",
+        ),
+        (
+            GoalGanConfig {
+                margin: f64::NAN,
+                ..defaults.clone()
+            },
+            "margin",
+            "NaN",
         ),
     ];
     for (config, name, value) in cases {
