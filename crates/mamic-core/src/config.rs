@@ -256,6 +256,13 @@ pub struct CurriculumConfig {
     /// from: the achieved goals of about the last epoch (the policy as it is, not as it
     /// was `pool_size` episodes ago), and a cost of omega_goals^2 kernel terms an epoch.
     pub omega_goals: usize,
+    /// micro-g, micro-sg: whether the GAN's pool of achieved goals leaves out those
+    /// lying outside the feasible region (objects fallen off the table), rather than
+    /// clamping them onto its edges, where they pile up (docs/benchmarks.md, "the goal
+    /// generator's tanh saturates"). Outside means beyond the region by more than
+    /// `gan.margin` of its half-width, or 1 cm if that is less (the slack of an object
+    /// resting on the table); the goals kept are clamped into the region.
+    pub drop_off_region_goals: bool,
     /// The goal GAN (micro-g, micro-sg).
     pub gan: mamic_goalgan::GoalGanConfig,
 }
@@ -341,6 +348,7 @@ impl Default for CurriculumConfig {
             omega_beta: -3.0,
             omega_bandwidth: 0.1,
             omega_goals: 1000,
+            drop_off_region_goals: false,
             gan: mamic_goalgan::GoalGanConfig::default(),
         }
     }

@@ -91,6 +91,32 @@ fn curriculum_runs_repeat_with_their_seed_and_resume_exactly() {
 }
 
 #[test]
+fn a_margin_with_off_region_goals_dropped_changes_the_run_and_still_resumes_exactly() {
+    let dir = tempdir("margin");
+    let plain = micro_config(Algo::MicroG, 4);
+    let mut config = plain.clone();
+    config.curriculum.gan.margin = 0.25;
+    config.curriculum.drop_off_region_goals = true;
+    let straight = train_to_end(&config);
+    for row in &straight {
+        assert_eq!(row.curriculum[2].value, Some(1.0), "all feasible");
+    }
+    assert_ne!(
+        without_wall_clock(&straight),
+        without_wall_clock(&train_to_end(&plain)),
+        "the margin moves the generated goals"
+    );
+    let path = dir.join("micro-g-margin.safetensors");
+    let ck = checkpoint_after_one_epoch(&config, &path);
+    assert_eq!(
+        without_wall_clock(&resume_to_end(&ck, &path)),
+        without_wall_clock(&straight),
+        "resumed after one epoch"
+    );
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
 fn micro_g_episodes_pursue_generated_goals_and_keep_their_desired_goals() {
     let mut trainer = Trainer::new(micro_config(Algo::MicroG, 2), point_mass_envs(2)).unwrap();
     trainer.train_epoch(&mut |_| {}).unwrap();
@@ -294,6 +320,11 @@ fn curriculum_config_errors_name_the_field() {
             "curriculum.gan.learning_rate",
         ),
         ("curriculum.gan.hidden=3", "curriculum.gan.hidden"),
+        ("curriculum.gan.margin=2", "curriculum.gan.margin"),
+        (
+            "curriculum.drop_off_region_goals=3",
+            "curriculum.drop_off_region_goals",
+        ),
     ] {
         let err = config.set(assignment).unwrap_err().to_string();
         assert!(err.contains(field), "{assignment}: {err}");

@@ -1,7 +1,9 @@
 //! The micro curriculum (MaMiC, Algorithm 1) with the goal GAN of `mamic-goalgan`:
 //! each training episode pursues a generated goal G(z); each episode's final achieved
 //! goal and desired goal go to the pools; after every `gan_every_updates` DDPG updates
-//! the GAN trains `gan_iterations` iterations on the pools with the current alpha; a
+//! the GAN trains `gan_iterations` iterations on the pools with the current alpha (the
+//! achieved goals clamped into the feasible region, or, with `drop_off_region_goals`,
+//! those beyond it left out); a
 //! sampled batch is relabelled by a mixture: `relabel_share` of its rows, of which
 //! `her_share` get HER goals and the rest generated goals (micro-g) or their episode's
 //! desired goal (micro-sg).
@@ -38,6 +40,7 @@ pub struct Micro {
     her_share: f64,
     gan_every_updates: u64,
     gan_iterations: usize,
+    drop_off_region_goals: bool,
 }
 
 impl Micro {
@@ -61,6 +64,7 @@ impl Micro {
             her_share: config.her_share,
             gan_every_updates: config.gan_every_updates as u64,
             gan_iterations: config.gan_iterations,
+            drop_off_region_goals: config.drop_off_region_goals,
         })
     }
 
@@ -151,9 +155,19 @@ impl Curriculum for Micro {
         if updates % self.gan_every_updates != 0 || self.book.pools.achieved.is_empty() {
             return Ok(());
         }
-        let achieved = self.book.region.to_gan(self.book.pools.achieved.flat());
-        let desired = self.book.region.to_gan(self.book.pools.desired.flat());
+        let region = &self.book.region;
+        let achieved = self.book.pools.achieved.flat();
+        let achieved = if self.drop_off_region_goals {
+            region.to_gan_within(achieved, self.gan.config().margin)
+        } else {
+            region.to_gan(achieved)
+        };
+        let desired = region.to_gan(self.book.pools.desired.flat());
         let alpha = self.book.schedule.alpha();
+        // Every achieved goal left the table: nothing for D's achieved term to learn from.
+        if achieved.is_empty() && alpha < 1.0 {
+            return Ok(());
+        }
         match self
             .gan
             .train(&achieved, &desired, alpha, self.gan_iterations)

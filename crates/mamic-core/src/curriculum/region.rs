@@ -9,6 +9,10 @@ use mamic_sim::scene::Region;
 /// a goal on the box's edge may lie this far outside the float64 region.
 const FLOAT32_SLACK: f64 = 1e-6;
 
+/// How far below the table's top (or beyond the region) an achieved goal may lie and
+/// still be an object at rest on the table: contacts sink objects by millimetres.
+pub const RESTING_SLACK: f64 = 0.01;
+
 /// A goal region whose flat dimensions (lo == hi: the table height of push and slide)
 /// are not generated: the GAN works on the others (its box needs lo < hi), and a
 /// generated goal takes the region's value there.
@@ -61,6 +65,29 @@ impl FeasibleRegion {
             .collect()
     }
 
+    /// Achieved goals (flat rows of 3) as the GAN sees them, leaving out those beyond the
+    /// region by more than `margin` of its half-width on a free dimension, or by more
+    /// than [`RESTING_SLACK`] if that is more (and on a flat dimension): objects that
+    /// left the table. The goals kept are clamped into the region, as [`Self::to_gan`]
+    /// does; a NaN is kept (it is not beyond anything), for the GAN to report.
+    pub fn to_gan_within(&self, goals: &[f64], margin: f64) -> Vec<f32> {
+        let slack: [f64; GOAL_SIZE] = std::array::from_fn(|i| {
+            let half = (self.region.hi[i] - self.region.lo[i]) / 2.0;
+            (margin * half).max(RESTING_SLACK)
+        });
+        let beyond = |g: &[f64]| {
+            (0..GOAL_SIZE)
+                .any(|i| g[i] < self.region.lo[i] - slack[i] || g[i] > self.region.hi[i] + slack[i])
+        };
+        let kept: Vec<f64> = goals
+            .chunks_exact(GOAL_SIZE)
+            .filter(|g| !beyond(g))
+            .flatten()
+            .copied()
+            .collect();
+        self.to_gan(&kept)
+    }
+
     /// The GAN's goals (flat rows of its free dimensions) as full goals.
     pub fn from_gan(&self, generated: &[f32]) -> Vec<[f64; GOAL_SIZE]> {
         generated
@@ -111,6 +138,17 @@ mod tests {
         assert!(flat.contains(&goals[0]));
         assert!(!flat.contains(&[1.25, 0.75, 0.43]));
         assert_eq!(flat.clamp([2.0, 0.0, 0.0]), [1.5, 0.4, 0.42]);
+        // Off the table (below its top, or beyond its far edge) is left out; near the
+        // edges (within 1 cm, or within the margin of a free dimension) is clamped.
+        let achieved = [
+            1.2, 0.5, 0.415, // resting, sunk 5 mm: kept
+            1.2, 0.5, 0.30, // fallen below the table's top
+            1.52, 0.5, 0.42, // beyond the far edge by 2 cm: within 0.1 of 0.25 m
+            1.6, 0.5, 0.42, // beyond it by 10 cm
+        ];
+        assert_eq!(flat.to_gan_within(&achieved, 0.1), vec![1.2, 0.5, 1.5, 0.5]);
+        assert_eq!(flat.to_gan_within(&achieved, 0.0), vec![1.2, 0.5]);
+        assert!(flat.to_gan_within(&[1.2, f64::NAN, 0.42], 0.1)[1].is_nan());
         assert!(FeasibleRegion::new(Region {
             lo: [0.0; 3],
             hi: [0.0; 3]
