@@ -1,9 +1,11 @@
 """How saturated is the goal generator's tanh? Reads G from `mamic train` checkpoints.
 
-mamic-goalgan squashes G's output y into the scene's goal box by u = tanh(y) (the box's
-own coordinates, [-1, 1] per dimension). Where u sits near +-1, G's gradient through the
-squash, 1 - u^2, is near 0, so the generator can hardly move that coordinate any more:
-when alpha rises it cannot follow the desired goals there. This runs G (two ReLU layers,
+mamic-goalgan squashes G's output y into its reach by u = tanh(y): the scene's goal box
+widened by the GAN's margin (`curriculum.gan.margin`, 0 unless set; read from the
+checkpoint), [-1, 1] per dimension, the box's faces at |u| = 1 / (1 + margin). Where u
+sits near +-1, G's gradient through the squash, 1 - u^2, is near 0, so the generator can
+hardly move that coordinate any more: when alpha rises it cannot follow the desired
+goals there. This runs G (two ReLU layers,
 weights from the checkpoint's `curriculum.gan.generator.*` tensors) on 4096 noise draws
 z ~ U(0, 1)^4 and prints, per goal dimension, the share of draws with |u| > 0.99, the
 mean gradient factor 1 - u^2 and the mean |y|. Then, for the curriculum's pool of
@@ -17,12 +19,15 @@ Needs `torch` and `safetensors` (the project's `.venv` has both after
 `bash scripts/test.sh`).
 """
 
+import json
 import sys
 
 import torch
+from safetensors import safe_open
 from safetensors.torch import load_file
 
-PREFIX = "curriculum.gan.generator."
+GAN = "curriculum.gan"
+PREFIX = GAN + ".generator."
 POOLS = "curriculum.pools."
 DRAWS = 4096
 
@@ -34,6 +39,13 @@ def generator_layers(tensors):
         i = len(layers)
         layers.append((tensors[f"{PREFIX}{i}.weight"], tensors[f"{PREFIX}{i}.bias"]))
     return layers
+
+
+def margin_of(path):
+    """The GAN's margin from the checkpoint's metadata (0 where it predates margins)."""
+    with safe_open(path, "pt") as f:
+        meta = json.loads((f.metadata() or {}).get(GAN, "{}"))
+    return float(meta.get("config", {}).get("margin", 0.0))
 
 
 def main(paths):
@@ -55,8 +67,10 @@ def main(paths):
         saturated = (u.abs() > 0.99).float().mean(0).tolist()
         gradient = (1 - u * u).mean(0).tolist()
         magnitude = h.abs().mean(0).tolist()
+        margin = margin_of(path)
         print(
-            f"{path}: share |u| > 0.99 {[round(x, 3) for x in saturated]}, "
+            f"{path}: margin {margin} (faces at |u| = {1 / (1 + margin):.3f}), "
+            f"share |u| > 0.99 {[round(x, 3) for x in saturated]}, "
             f"mean 1 - u^2 {[round(x, 3) for x in gradient]}, "
             f"mean |y| {[round(x, 2) for x in magnitude]}"
         )
