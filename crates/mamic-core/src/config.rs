@@ -260,8 +260,8 @@ pub struct CurriculumConfig {
     /// lying outside the feasible region (objects fallen off the table), rather than
     /// clamping them onto its edges, where they pile up (docs/benchmarks.md, "the goal
     /// generator's tanh saturates"). Outside means beyond the region by more than
-    /// `gan.margin` of its half-width, or 1 cm if that is less (the slack of an object
-    /// resting on the table); the goals kept are clamped into the region.
+    /// `gan.margin` of its half-width or 1 cm, whichever is more (1 cm: the slack of an
+    /// object resting on the table); the goals kept are clamped into the region.
     pub drop_off_region_goals: bool,
     /// The goal GAN (micro-g, micro-sg).
     pub gan: mamic_goalgan::GoalGanConfig,

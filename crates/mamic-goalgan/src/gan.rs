@@ -233,7 +233,7 @@ impl GoalGan {
                     .iter()
                     .map(|pool| {
                         let goals = self.batch(pool, rows);
-                        self.to_box_coordinates(&goals)
+                        self.to_reach_coordinates(&goals)
                     })
                     .collect();
                 let z = self.noise(rows);
@@ -302,7 +302,7 @@ impl GoalGan {
     }
 
     /// D's loss sum_i w_i (D(u_i) - t_i)^2 (a scalar tensor) and its gradient (flat, like
-    /// D's parameters), for inputs in box coordinates laid out as `rows` says.
+    /// D's parameters), for inputs in the reach's coordinates laid out as `rows` says.
     fn discriminator_gradient(
         &self,
         inputs: &Tensor,
@@ -362,7 +362,7 @@ impl GoalGan {
     }
 
     /// Goals [rows, goal_dim] in the reach's coordinates (g - mid) / reach.
-    fn to_box_coordinates(&self, goals: &Tensor) -> Tensor {
+    fn to_reach_coordinates(&self, goals: &Tensor) -> Tensor {
         (goals - &self.mid) / &self.reach
     }
 
@@ -401,7 +401,8 @@ impl GoalGan {
     /// Loads what `save_into` saved: networks, optimiser moments and steps, box and
     /// random state, so that sampling and training continue as the saved GAN's would.
     /// The networks' shapes, the goal size and the margin must be this GAN's; its
-    /// learning rate and batch size stay this GAN's config's. On an error this GAN is unchanged.
+    /// learning rate and batch size stay this GAN's config's. On an error this GAN is
+    /// unchanged.
     pub fn load_from(
         &mut self,
         checkpoint: &Checkpoint,
@@ -588,7 +589,7 @@ mod tests {
         for alpha in [0.3, 0.0, 1.0] {
             let d_rows = gan.discriminator_rows(alpha, rows);
             let (g_a, g_d) = (gan.batch(&achieved, rows), gan.batch(&desired, rows));
-            let (u_a, u_d) = (gan.to_box_coordinates(&g_a), gan.to_box_coordinates(&g_d));
+            let (u_a, u_d) = (gan.to_reach_coordinates(&g_a), gan.to_reach_coordinates(&g_d));
             let z = gan.noise(rows);
             let u_f = gan.generator.forward(&z).tanh();
             let mut parts = Vec::new();
