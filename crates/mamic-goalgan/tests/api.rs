@@ -207,8 +207,9 @@ fn a_checkpoint_of_another_margin_is_refused() {
     let err = other
         .load_from(&checkpoint, "gan", Path::new("x.safetensors"))
         .unwrap_err();
-    assert!(err.message.contains("margin 0"), "{err}");
-    assert!(err.message.contains("margin 0.25"), "{err}");
+    // Both margins, each where it belongs ("margin 0" alone would match "margin 0.25").
+    assert!(err.message.contains("trained with margin 0;"), "{err}");
+    assert!(err.message.contains("this one has margin 0.25"), "{err}");
     assert_eq!(bits(&other.sample(10)), before);
 }
 
