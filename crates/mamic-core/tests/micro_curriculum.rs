@@ -74,17 +74,12 @@ fn curriculum_runs_repeat_with_their_seed_and_resume_exactly() {
 
         // One epoch, the latest checkpoint to disk, a fresh trainer from it, the rest.
         let path = dir.join(format!("{}.safetensors", algo.name()));
-        let ck = checkpoint_after_one_epoch(&config, &path);
+        let ck = assert_resumes_after_one_epoch(&config, &path, &straight, &format!("{algo:?}"));
         assert!(ck.tensor("curriculum.pools.achieved").is_some());
         assert_eq!(
             ck.tensor("curriculum.gan.generator.0.weight").is_some(),
             algo != Algo::AlphaMix,
             "{algo:?}: the GAN is in the checkpoint"
-        );
-        assert_eq!(
-            without_wall_clock(&resume_to_end(&ck, &path)),
-            without_wall_clock(&straight),
-            "{algo:?}: resumed after one epoch"
         );
     }
     std::fs::remove_dir_all(dir).ok();
@@ -107,12 +102,7 @@ fn a_margin_with_off_region_goals_dropped_changes_the_run_and_still_resumes_exac
         "the margin moves the generated goals"
     );
     let path = dir.join("micro-g-margin.safetensors");
-    let ck = checkpoint_after_one_epoch(&config, &path);
-    assert_eq!(
-        without_wall_clock(&resume_to_end(&ck, &path)),
-        without_wall_clock(&straight),
-        "resumed after one epoch"
-    );
+    assert_resumes_after_one_epoch(&config, &path, &straight, "margin 0.25, drop on");
     std::fs::remove_dir_all(dir).ok();
 }
 
@@ -404,12 +394,7 @@ fn omega_runs_repeat_with_their_seed_and_resume_exactly() {
             "{algo:?}: same seed, same metrics"
         );
         let path = dir.join(format!("{}.safetensors", algo.name()));
-        let ck = checkpoint_after_one_epoch(&config, &path);
-        assert_eq!(
-            without_wall_clock(&resume_to_end(&ck, &path)),
-            without_wall_clock(&straight),
-            "{algo:?}: resumed after one epoch"
-        );
+        assert_resumes_after_one_epoch(&config, &path, &straight, &format!("{algo:?}"));
     }
     std::fs::remove_dir_all(dir).ok();
 }

@@ -170,3 +170,21 @@ pub fn resume_to_end(
     }
     resumed.progress().metrics.clone()
 }
+
+/// Checks that a run stopped after one epoch (its latest checkpoint written to `path`
+/// and read back) and resumed by a fresh trainer ends with the metrics of the
+/// uninterrupted run `straight`; returns that checkpoint for further checks.
+pub fn assert_resumes_after_one_epoch(
+    config: &mamic_core::TrainConfig,
+    path: &std::path::Path,
+    straight: &[mamic_core::metrics::MetricsRow],
+    what: &str,
+) -> mamic_nn::checkpoint::Checkpoint {
+    let ck = checkpoint_after_one_epoch(config, path);
+    assert_eq!(
+        without_wall_clock(&resume_to_end(&ck, path)),
+        without_wall_clock(straight),
+        "{what}: resumed after one epoch"
+    );
+    ck
+}
