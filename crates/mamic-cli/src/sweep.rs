@@ -12,9 +12,9 @@
 //! this same binary (`std::env::current_exe`), its config is resolved by the train verb's
 //! own code (the arguments are parsed as a `train` command line and given to
 //! `train::resolve_config`), and the sweep adds nothing to it. Finished points are
-//! skipped and interrupted ones continued with `mamic train --resume DIR`, so a sweep
-//! killed at any moment and started again ends with the metrics of one that never
-//! stopped.
+//! skipped and interrupted ones continued with `mamic train --resume DIR --epochs N`, so a
+//! sweep killed at any moment and started again ends with the metrics of one that never
+//! stopped; with a spec's `epochs` raised, its finished points go on to the new budget.
 use anyhow::{anyhow, bail, Context, Result};
 use clap::{Args, Parser};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
@@ -116,12 +116,15 @@ pub struct Point {
 }
 
 impl Point {
-    /// The arguments that continue this point's run from its latest checkpoint.
+    /// The arguments that continue this point's run from its latest checkpoint to the
+    /// point's epoch budget (which may extend a run made with a smaller one).
     pub fn resume_args(&self) -> Vec<String> {
         vec![
             "train".into(),
             "--resume".into(),
             self.dir.display().to_string(),
+            "--epochs".into(),
+            self.config.schedule.epochs.to_string(),
         ]
     }
 }
@@ -381,6 +384,10 @@ pub fn status(point: &Point) -> Result<Status> {
     if expected.algo == Algo::Mamic && expected.stages.subgoal_model.is_empty() {
         expected.stages.subgoal_model = recorded.stages.subgoal_model.clone();
     }
+    // The budget only says where the run stops: a run of a smaller one is this point's,
+    // continued to the point's budget (`resume_args`).
+    let budget = expected.schedule.epochs;
+    expected.schedule.epochs = recorded.schedule.epochs;
     if let Some((field, there, here)) = first_difference(&recorded, &expected) {
         bail!(
             "point {}: {} holds a run of another point: its {CONFIG_FILE} has `{field}` = {there}, \
@@ -390,7 +397,7 @@ pub fn status(point: &Point) -> Result<Status> {
         );
     }
     let (epochs_done, _) = metrics_progress(dir);
-    Ok(if epochs_done >= expected.schedule.epochs {
+    Ok(if epochs_done >= budget {
         Status::Done
     } else {
         Status::Partial(epochs_done)

@@ -24,6 +24,8 @@ pub struct TrainArgs {
     /// section); the curriculum's settings are the config's [curriculum] section.
     #[arg(long)]
     algo: Option<String>,
+    /// The epochs to train; with --resume, the epoch count to continue to (a finished
+    /// run is extended: the run then equals one started with this budget).
     #[arg(long)]
     epochs: Option<usize>,
     #[arg(long)]
@@ -46,8 +48,8 @@ pub struct TrainArgs {
     #[arg(long)]
     out: Option<PathBuf>,
     /// Continue the run in this directory from its latest checkpoint, with its own config
-    /// (to the epoch count it was started with).
-    #[arg(long, conflicts_with_all = ["scene", "algo", "epochs", "seed", "workers", "config", "set", "out", "device"])]
+    /// (to its config.toml's epoch count, or to --epochs).
+    #[arg(long, conflicts_with_all = ["scene", "algo", "seed", "workers", "config", "set", "out", "device"])]
     resume: Option<PathBuf>,
     /// Show the training rollouts (the first worker's episodes) live in Foxglove.
     #[command(flatten)]
@@ -126,9 +128,14 @@ pub fn train(args: TrainArgs) -> Result<()> {
     let view = args.live.start()?;
     let (mut trainer, dir) = match &args.resume {
         Some(dir) => {
-            let trainer = match run::open_for_resume(dir)? {
+            let mut trainer = match run::open_for_resume(dir)? {
                 run::Resume::Checkpoint(config, ck, path) => {
-                    Trainer::from_checkpoint(&ck, &path, run::scene_envs(&config)?)?
+                    let mut trainer =
+                        Trainer::from_checkpoint(&ck, &path, run::scene_envs(&config)?)?;
+                    trainer
+                        .set_epoch_budget(config.schedule.epochs)
+                        .with_context(|| dir.join(run::CONFIG_FILE).display().to_string())?;
+                    trainer
                 }
                 run::Resume::Start(config) => {
                     println!(
@@ -140,13 +147,22 @@ pub fn train(args: TrainArgs) -> Result<()> {
                     Trainer::new(config, envs)?
                 }
             };
+            if let Some(epochs) = args.epochs {
+                trainer
+                    .set_epoch_budget(epochs)
+                    .with_context(|| format!("--resume {} --epochs {epochs}", dir.display()))?;
+            }
+            let reopened = RunDir::reopen(dir)?;
+            if args.epochs.is_some() {
+                // Before any epoch: a run killed from here on resumes to the new budget.
+                reopened.write_config(trainer.config())?;
+            }
             println!(
                 "resuming {} at epoch {} of {}",
                 dir.display(),
                 trainer.progress().epochs_done,
                 trainer.config().schedule.epochs
             );
-            let reopened = RunDir::reopen(dir)?;
             remove_stale_goal_pictures(dir)?;
             (trainer, reopened)
         }

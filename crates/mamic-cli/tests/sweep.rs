@@ -221,8 +221,34 @@ fn a_sweep_killed_with_sigkill_and_run_again_ends_with_the_same_metrics() {
         2,
         "{listed}"
     );
+
+    // A finished sweep of a smaller budget, its spec's `epochs` raised: its points are
+    // partial, and resumed they end as the sweep made with the larger budget.
+    let shorter = scratch("shorter");
+    let (spec, root) = write_spec(&shorter, EPOCHS - 1, TWO_POINTS);
+    ok(&sweep(&spec, &["--jobs", "1"]));
+    let (spec, _) = write_spec(&shorter, EPOCHS, TWO_POINTS);
+    let listed = ok(&sweep(&spec, &["--dry-run"]));
+    assert_eq!(
+        listed.lines().filter(|l| l.trim_start().starts_with("partial")).count(),
+        2,
+        "{listed}"
+    );
+    let text = ok(&sweep(&spec, &["--jobs", "1"]));
+    for name in names {
+        assert!(text.contains(&format!("resumed {name}")), "{text}");
+        assert_eq!(
+            metrics_without_wall_clock(&root.join(name)),
+            metrics_without_wall_clock(&straight_root.join(name)),
+            "{name}: extended from {} to {EPOCHS} epochs",
+            EPOCHS - 1
+        );
+        let config = |r: &Path| std::fs::read_to_string(r.join(name).join("config.toml")).unwrap();
+        assert_eq!(config(&root), config(&straight_root), "{name}: config.toml");
+    }
     std::fs::remove_dir_all(straight).ok();
     std::fs::remove_dir_all(killed).ok();
+    std::fs::remove_dir_all(shorter).ok();
 }
 
 #[test]

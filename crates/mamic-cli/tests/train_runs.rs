@@ -312,6 +312,60 @@ fn a_run_killed_with_sigkill_resumes_to_the_same_metrics() {
 }
 
 #[test]
+fn a_finished_run_resumed_with_more_epochs_is_the_run_started_with_them() {
+    let dir = scratch("extend");
+    let args = |out: &Path, epochs: &str| tiny_reach(out, epochs);
+    let run = |a: Vec<String>| ok(&mamic(&a.iter().map(String::as_str).collect::<Vec<_>>()));
+    let (three, four, extended) = (dir.join("three"), dir.join("four"), dir.join("extended"));
+    run(args(&three, "3"));
+    run(args(&four, "4"));
+    run(args(&extended, "2"));
+    let config = |d: &Path| std::fs::read_to_string(d.join("config.toml")).unwrap();
+    let resume = |extra: &[&str]| {
+        mamic(&[&["train", "--resume", extended.to_str().unwrap()], extra].concat())
+    };
+
+    // Below the epochs done: refused, naming both, and the run is left as it was.
+    let before = (config(&extended), metrics_without_wall_clock(&extended));
+    let err = refused(&resume(&["--epochs", "1"]));
+    assert!(
+        err.contains("--epochs 1") && err.contains("below the 2 epochs"),
+        "{err}"
+    );
+    assert_eq!((config(&extended), metrics_without_wall_clock(&extended)), before);
+
+    let text = ok(&resume(&["--epochs", "3"]));
+    assert!(text.contains("resuming") && text.contains("at epoch 2 of 3"), "{text}");
+    assert_eq!(config(&extended), config(&three), "config.toml holds the new budget");
+    assert_eq!(
+        metrics_without_wall_clock(&extended),
+        metrics_without_wall_clock(&three),
+        "extended from 2 to 3 epochs"
+    );
+
+    // What a run killed right after `--epochs` rewrote its config.toml leaves: a budget
+    // there above its checkpoint's. A plain --resume goes on to config.toml's.
+    std::fs::write(
+        extended.join("config.toml"),
+        config(&extended).replace("\nepochs = 3\n", "\nepochs = 4\n"),
+    )
+    .unwrap();
+    assert_eq!(config(&extended), config(&four));
+    ok(&resume(&[]));
+    assert_eq!(
+        metrics_without_wall_clock(&extended),
+        metrics_without_wall_clock(&four),
+        "extended from 3 to 4 epochs through config.toml"
+    );
+    assert_ne!(
+        metrics_without_wall_clock(&three),
+        metrics_without_wall_clock(&four),
+        "4 epochs are not 3 (the comparisons above can fail)"
+    );
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
 fn bad_training_input_is_a_clear_error() {
     let dir = scratch("bad");
     let config = dir.join("bad.toml");

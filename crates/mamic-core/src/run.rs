@@ -168,8 +168,10 @@ pub enum Resume {
 }
 
 /// Opens a run directory for resuming: its latest checkpoint, checked to be a latest
-/// checkpoint of this directory's run (its config is config.toml's), or, when the run
-/// never finished an epoch, its config.toml alone.
+/// checkpoint of this directory's run (its config is config.toml's but for the epoch
+/// budget, which is config.toml's), or, when the run never finished an epoch, its
+/// config.toml alone. The returned config's budget is the one to train to
+/// ([`Trainer::set_epoch_budget`]).
 pub fn open_for_resume(dir: &Path) -> Result<Resume> {
     if !dir.is_dir() {
         return Err(CoreError::Invalid(format!(
@@ -209,7 +211,12 @@ pub fn open_for_resume(dir: &Path) -> Result<Resume> {
                 .into(),
         });
     }
+    let mut config = config;
     if let Some(recorded) = recorded {
+        // The epoch budget is config.toml's: `train --resume DIR --epochs N` rewrites it
+        // before the run goes on, so a run killed before its next checkpoint still
+        // continues to N. Nothing else may differ.
+        config.schedule.epochs = recorded.schedule.epochs;
         if recorded != config {
             return Err(CoreError::Checkpoint {
                 path,

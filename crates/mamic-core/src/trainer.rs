@@ -240,6 +240,25 @@ impl<E: GoalEnv> Trainer<E> {
         self.progress.epochs_done >= self.config.schedule.epochs
     }
 
+    /// Sets the epoch count the run trains to (`schedule.epochs`): a finished run goes on
+    /// to a larger budget, an unfinished one may stop earlier. Nothing but the stopping
+    /// point reads the budget, so a run extended from E to N epochs is, bit for bit, the
+    /// run started with N. A budget below the epochs done, or outside the config's range,
+    /// is refused and leaves the trainer as it was.
+    pub fn set_epoch_budget(&mut self, epochs: usize) -> Result<()> {
+        let done = self.progress.epochs_done;
+        if epochs < done {
+            return Err(CoreError::Invalid(format!(
+                "an epoch budget of {epochs} is below the {done} epochs this run has done"
+            )));
+        }
+        let mut config = self.config.clone();
+        config.schedule.epochs = epochs;
+        config.validate("the new epoch budget")?;
+        self.config = config;
+        Ok(())
+    }
+
     fn episode_seeds(&self, stream: u64, first: u64) -> Vec<u64> {
         let base = derive_seed(self.config.run.seed, stream);
         (0..self.workers.len() as u64)
