@@ -499,33 +499,7 @@ mod tests {
     use super::*;
     use crate::config::{CpuMatmul, TrainConfig};
     use crate::replay::{GoalSource, TransitionIndex};
-
-    /// The network's function with autograd flowing into `params` (a reference
-    /// implementation: linear layers on views of the flat parameters).
-    fn autograd_mlp(params: &Tensor, layers: &[(i64, i64)], x: &Tensor) -> Tensor {
-        let mut h = x.shallow_clone();
-        let mut offset = 0;
-        for (l, &(n_in, n_out)) in layers.iter().enumerate() {
-            let w = params.narrow(0, offset, n_in * n_out).view([n_out, n_in]);
-            let b = params.narrow(0, offset + n_in * n_out, n_out);
-            offset += n_in * n_out + n_out;
-            h = h.linear(&w, Some(&b));
-            if l + 1 < layers.len() {
-                h = h.relu();
-            }
-        }
-        h
-    }
-
-    /// max |a - b| <= tolerance * max |b|.
-    fn assert_close(a: &Tensor, b: &Tensor, tolerance: f64, what: &str) {
-        let scale = f64::try_from(b.abs().max()).unwrap();
-        let diff = f64::try_from((a - b).abs().max()).unwrap();
-        assert!(
-            scale > 0.0 && diff <= tolerance * scale,
-            "{what}: max difference {diff} against max {scale}"
-        );
-    }
+    use mamic_nn::reference::{assert_close, autograd_mlp};
 
     const OBS_SIZE: usize = 10;
 

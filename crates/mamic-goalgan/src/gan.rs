@@ -534,32 +534,7 @@ pub fn energy_distance(a: &[f32], b: &[f32], dim: usize) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// The MLP of `layers` on flat `params`, in autograd operations.
-    fn autograd_mlp(params: &Tensor, layers: &[(i64, i64)], x: &Tensor) -> Tensor {
-        let mut h = x.shallow_clone();
-        let mut offset = 0;
-        for (l, &(n_in, n_out)) in layers.iter().enumerate() {
-            let w = params.narrow(0, offset, n_in * n_out).view([n_out, n_in]);
-            let b = params.narrow(0, offset + n_in * n_out, n_out);
-            offset += n_in * n_out + n_out;
-            h = h.linear(&w, Some(&b));
-            if l + 1 < layers.len() {
-                h = h.relu();
-            }
-        }
-        h
-    }
-
-    /// max |a - b| <= tolerance * max |b|.
-    fn assert_close(a: &Tensor, b: &Tensor, tolerance: f64, what: &str) {
-        let scale = f64::try_from(b.abs().max()).unwrap();
-        let diff = f64::try_from((a - b).abs().max()).unwrap();
-        assert!(
-            scale > 0.0 && diff <= tolerance * scale,
-            "{what}: max difference {diff} against max {scale}"
-        );
-    }
+    use mamic_nn::reference::{assert_close, autograd_mlp};
 
     /// The hand-written gradients equal autograd's of the losses written from the
     /// paper's formulas, in an off-centre box (so that the box coordinates count),

@@ -7,7 +7,9 @@
 //! - [`checkpoint`]: named tensors and per-component metadata in safetensors files,
 //!   with a SHA-256 integrity entry;
 //! - [`cpu_gemm`]: float32 products by the `gemm` crate where it beats libtorch's BLAS,
-//!   and the choice between the two ([`CpuMatmul`]).
+//!   and the choice between the two ([`CpuMatmul`]);
+//! - [`reference`]: the MLP in autograd operations, for the tests of hand-written
+//!   gradients.
 //!
 //! The DDPG learner (mamic-core), the goal GAN and the sub-goal regressor all build on
 //! it. It knows nothing of robots, environments or training runs: it depends on tch and
@@ -16,6 +18,7 @@ pub mod adam;
 pub mod checkpoint;
 pub mod cpu_gemm;
 pub mod mlp;
+pub mod reference;
 
 pub use adam::Adam;
 pub use checkpoint::{Array, Checkpoint, CheckpointError};
