@@ -119,6 +119,24 @@ def test_trainer_errors_are_raised_with_the_trainer_s_message(tmp_path):
         mamic.evaluate(tmp_path)
 
 
+def test_resume_extends_a_finished_run_to_the_run_started_with_the_longer_budget(tmp_path):
+    tiny = {"schedule.cycles_per_epoch": 2, "schedule.test_episodes_per_worker": 2}
+
+    def without_clock(rows):
+        return [{k: v for k, v in row.items() if k not in ("epoch_seconds", "wall_seconds")} for row in rows]
+
+    straight = mamic.train("reach", epochs=2, seed=4, workers=1, out=tmp_path / "straight", overrides=tiny)
+    short = tmp_path / "short"
+    assert len(mamic.train("reach", epochs=1, seed=4, workers=1, out=short, overrides=tiny)) == 1
+    assert without_clock(mamic.resume(short)) == without_clock(straight[:1]), "a finished run resumed: nothing more"
+    assert without_clock(mamic.resume(short, epochs=2)) == without_clock(straight)
+    assert (short / "config.toml").read_text() == (tmp_path / "straight" / "config.toml").read_text()
+    with pytest.raises(RuntimeError, match="below the 2 epochs"):
+        mamic.resume(short, epochs=1)
+    with pytest.raises(RuntimeError, match="no such run directory"):
+        mamic.resume(tmp_path / "never")
+
+
 def _rewrite_checkpoint(path, change):
     """Rewrites a checkpoint after `change(meta, tensors)` edits its parsed metadata and
     its arrays, with a valid sha256 entry, computed as the Rust writer does: every

@@ -12,10 +12,10 @@ The environments follow Gymnasium-Robotics' Fetch goal-env API (Dict observation
 """
 from ._mamic import compute_reward as _compute_reward, scene_names
 from ._envs import MamicEnv, MamicVectorEnv, ENV_IDS, register_envs
-from ._train import train, evaluate, extract, load, read_metrics, Policy
+from ._train import train, resume, evaluate, extract, load, read_metrics, Policy
 from ._sweep import sweep
 
-__all__ = ["MamicEnv", "MamicVectorEnv", "ENV_IDS", "register_envs", "scene_names", "make_vec", "train", "evaluate", "extract", "load", "read_metrics", "Policy", "sweep"]
+__all__ = ["MamicEnv", "MamicVectorEnv", "ENV_IDS", "register_envs", "scene_names", "make_vec", "train", "resume", "evaluate", "extract", "load", "read_metrics", "Policy", "sweep"]
 __version__ = "0.1.0"
 
 register_envs()

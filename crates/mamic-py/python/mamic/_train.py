@@ -116,6 +116,22 @@ def train(scene, algo=None, epochs=None, seed=None, workers=None, config=None, o
     return read_metrics(run_dir)
 
 
+def resume(run_dir, epochs=None, quiet=True):
+    """Continues the run in ``run_dir`` from its latest checkpoint and returns all its
+    metrics, as ``mamic train --resume DIR``: a killed run ends as if it had never
+    stopped. ``epochs``: the epoch count to continue to (``--epochs``), which extends a
+    finished run; the result is, bit for bit, the run started with that budget.
+    Raises RuntimeError with the trainer's message when it fails (no such run, an
+    ``epochs`` below those done, ...)."""
+    args = [_binary(), "train", "--resume", str(run_dir)]
+    if epochs is not None:
+        args += ["--epochs", str(epochs)]
+    result = subprocess.run(args, capture_output=quiet, text=True)
+    if result.returncode != 0:
+        raise RuntimeError(_failure("train", result))
+    return read_metrics(run_dir)
+
+
 def evaluate(target, episodes=100, seed=12345):
     """Deterministic episodes of a trained policy (a run directory, i.e. its best
     checkpoint, or a checkpoint file), run by the Rust evaluator that the trainer's test
