@@ -128,14 +128,11 @@ pub fn train(args: TrainArgs) -> Result<()> {
     let view = args.live.start()?;
     let (mut trainer, dir) = match &args.resume {
         Some(dir) => {
-            let mut trainer = match run::open_for_resume(dir)? {
+            // The budget to train to: --epochs, else config.toml's (open_for_resume).
+            let (mut trainer, recorded_budget) = match run::open_for_resume(dir)? {
                 run::Resume::Checkpoint(config, ck, path) => {
-                    let mut trainer =
-                        Trainer::from_checkpoint(&ck, &path, run::scene_envs(&config)?)?;
-                    trainer
-                        .set_epoch_budget(config.schedule.epochs)
-                        .with_context(|| dir.join(run::CONFIG_FILE).display().to_string())?;
-                    trainer
+                    let envs = run::scene_envs(&config)?;
+                    (Trainer::from_checkpoint(&ck, &path, envs)?, config.schedule.epochs)
                 }
                 run::Resume::Start(config) => {
                     println!(
@@ -144,14 +141,15 @@ pub fn train(args: TrainArgs) -> Result<()> {
                         run::CONFIG_FILE
                     );
                     let envs = run::scene_envs(&config)?;
-                    Trainer::new(config, envs)?
+                    let budget = config.schedule.epochs;
+                    (Trainer::new(config, envs)?, budget)
                 }
             };
-            if let Some(epochs) = args.epochs {
-                trainer
-                    .set_epoch_budget(epochs)
-                    .with_context(|| format!("--resume {} --epochs {epochs}", dir.display()))?;
-            }
+            let budget = args.epochs.unwrap_or(recorded_budget);
+            trainer.set_epoch_budget(budget).with_context(|| match args.epochs {
+                Some(epochs) => format!("--resume {} --epochs {epochs}", dir.display()),
+                None => dir.join(run::CONFIG_FILE).display().to_string(),
+            })?;
             let reopened = RunDir::reopen(dir)?;
             if args.epochs.is_some() {
                 // Before any epoch: a run killed from here on resumes to the new budget.

@@ -202,7 +202,7 @@ pub fn open_for_resume(dir: &Path) -> Result<Resume> {
             ))),
         };
     }
-    let (config, ck) = Trainer::<mamic_sim::FetchEnv>::config_of(&path)?;
+    let (mut config, ck) = Trainer::<mamic_sim::FetchEnv>::config_of(&path)?;
     if Trainer::<mamic_sim::FetchEnv>::kind_of(&ck, &path)? != CheckpointKind::Latest {
         return Err(CoreError::Checkpoint {
             path,
@@ -211,7 +211,6 @@ pub fn open_for_resume(dir: &Path) -> Result<Resume> {
                 .into(),
         });
     }
-    let mut config = config;
     if let Some(recorded) = recorded {
         // The epoch budget is config.toml's: `train --resume DIR --epochs N` rewrites it
         // before the run goes on, so a run killed before its next checkpoint still
