@@ -338,9 +338,21 @@ fn the_report_of_a_fixture_has_the_values_computed_from_its_numbers() {
     std::fs::create_dir_all(&ahead).unwrap();
     std::fs::write(ahead.join("pick_and_place-micro-g-air-seed0.csv"), metrics_csv(&MICRO_AIR, 30.0)).unwrap();
     std::fs::write(ahead.join("pick_and_place-her-air-seed0.csv"), metrics_csv(&[0.0, 0.1], 30.0)).unwrap();
+    // The same runs continued to a longer budget are a task of their own, with its own
+    // claims and figure (fig3-long), judged apart from the 40-epoch ones.
+    std::fs::write(ahead.join("pick_and_place-micro-g-air100-seed0.csv"), metrics_csv(&[0.1, 0.2], 30.0)).unwrap();
+    std::fs::write(ahead.join("pick_and_place-her-air100-seed0.csv"), metrics_csv(&[0.6, 0.5], 30.0)).unwrap();
     ok(&mamic(&["report", ahead.to_str().unwrap(), "-o", root.join("ahead-out").to_str().unwrap()]));
     let ahead_page = std::fs::read_to_string(root.join("ahead-out/results.md")).unwrap();
     assert_eq!(claim(&ahead_page, "micro-g beats her on pick_and_place-air"), "**holds**");
+    assert_eq!(claim(&ahead_page, "micro-g beats her on pick_and_place-air100"), "**does not hold**");
+    assert_eq!(claim(&ahead_page, "her fails pick_and_place-air100"), "**does not hold**");
+    assert_eq!(claim(&ahead_page, "micro-g learns pick_and_place-air100"), "**does not hold**");
+    assert!(ahead_page.contains("(figures/fig3-long.svg)"), "{ahead_page}");
+    let long = svg_elements(&root.join("ahead-out/figures/fig3-long.svg"));
+    assert_eq!(with(&long, "polyline", ("class", "mean")), 2, "her and micro-g on air100");
+    assert_eq!(claim(&page, "micro-g beats her on pick_and_place-air100"), "not measured");
+    assert!(!out.join("figures/fig3-long.svg").exists(), "no long runs, no fig3-long");
     assert_eq!(claim(&page, "her and mamic both learn push_far"), "**holds**");
     // Judged at 0.8 on push_far (issue 15): every mamic seed gets there, her's second
     // never does (so counts as later).

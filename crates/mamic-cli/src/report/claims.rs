@@ -305,6 +305,11 @@ pub fn claims(found: &Found, tasks: &Tasks) -> Vec<Claim> {
         claims.push(learns("Fig. 3", tasks, task, &[Algo::MicroG], "learns"));
     }
     claims.push(beats(tasks, "pick_and_place-air"));
+    // The same runs continued to 100 epochs (the paper ran 150; 40 let alpha rise only to
+    // 0.2 there): the claims of the task judged again at the longer budget.
+    claims.push(fails("Fig. 3", tasks, "pick_and_place-air100", Algo::Her));
+    claims.push(learns("Fig. 3", tasks, "pick_and_place-air100", &[Algo::MicroG], "learns"));
+    claims.push(beats(tasks, "pick_and_place-air100"));
     claims.push(ddpg_about_zero(tasks, &hard));
     claims.extend(extraction_claims(found));
     claims.push(fails("Fig. 5", tasks, "receptor", Algo::Her));

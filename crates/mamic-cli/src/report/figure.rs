@@ -20,7 +20,7 @@ pub struct FigureSpec {
 
 /// The figures a report draws where it has runs of their tasks; runs of any other task
 /// go into `other.svg`.
-pub const FIGURES: [FigureSpec; 5] = [
+pub const FIGURES: [FigureSpec; 6] = [
     FigureSpec {
         file: "baselines",
         title: "Our HER baselines",
@@ -35,6 +35,11 @@ pub const FIGURES: [FigureSpec; 5] = [
         file: "fig3",
         title: "Fig. 3: the micro curriculum against HER on the hard tasks",
         tasks: &["push_hard", "slide_hard", "pick_and_place-air"],
+    },
+    FigureSpec {
+        file: "fig3-long",
+        title: "Fig. 3 at 100 epochs: pick_and_place with every goal in the air",
+        tasks: &["pick_and_place-air100", "pick_and_place-air100-margin"],
     },
     FigureSpec {
         file: "fig5",

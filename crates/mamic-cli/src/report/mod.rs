@@ -20,11 +20,12 @@ mod summary;
 
 /// The inputs when none are named: the committed results, as laid out in
 /// `benchmarks/results/` (those folders that exist).
-pub const DEFAULT_INPUTS: [&str; 7] = [
+pub const DEFAULT_INPUTS: [&str; 8] = [
     "benchmarks/results/baselines",
     "benchmarks/results/baselines-old-world",
     "benchmarks/results/learning",
     "benchmarks/results/fig3",
+    "benchmarks/results/fig3-long",
     "benchmarks/results/fig5",
     "benchmarks/results/fig6",
     "benchmarks/results/extraction",
