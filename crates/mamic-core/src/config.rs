@@ -244,6 +244,14 @@ pub struct CurriculumConfig {
     pub alpha_step: f64,
     pub alpha_threshold: f64,
     pub alpha_epochs: usize,
+    /// What the threshold schedule judges: 0, the epoch's training episodes with a
+    /// generated goal (acted with exploration noise); N > 0, N probe episodes per worker
+    /// at each epoch's end, acted as test episodes are (no noise) towards freshly
+    /// generated goals (MaMiC: through F's stages up to the one being learnt), neither
+    /// stored nor pooled: "the success rate of the currently learned policy" on the
+    /// GAN's goals, as the paper puts it, which the noise holds below the policy's own
+    /// (docs/benchmarks.md, Fig. 5). Their success is the `probe_success` column.
+    pub alpha_probe_episodes_per_worker: usize,
     /// How alpha moves: `threshold` (the schedule of the four fields above) or `omega`
     /// (OMEGA's automatic alpha from the goal pools, see [`AlphaRule`]).
     pub alpha: AlphaRule,
@@ -310,8 +318,8 @@ impl TryFrom<String> for AlphaRule {
 }
 
 impl CurriculumConfig {
-    /// The range checks of the OMEGA fields (the others are in the tables of
-    /// `TrainConfig::validate`).
+    /// The range checks of the OMEGA fields, and probes asked of OMEGA (the others are
+    /// in the tables of `TrainConfig::validate`).
     fn omega_problem(&self) -> Option<(&'static str, String)> {
         if !(self.omega_beta.is_finite() && self.omega_beta.abs() <= 1e3) {
             let why = format!("{} is not a number in [-1000, 1000]", self.omega_beta);
@@ -327,6 +335,14 @@ impl CurriculumConfig {
         if !(1..=1 << 16).contains(&self.omega_goals) {
             let why = format!("{} is not in 1..=65536", self.omega_goals);
             return Some(("curriculum.omega_goals", why));
+        }
+        if self.alpha == AlphaRule::Omega && self.alpha_probe_episodes_per_worker > 0 {
+            let why = format!(
+                "{} probe episodes judge the threshold schedule, but curriculum.alpha is \"omega\", \
+                 which judges no success; set it to 0 or curriculum.alpha to \"threshold\"",
+                self.alpha_probe_episodes_per_worker
+            );
+            return Some(("curriculum.alpha_probe_episodes_per_worker", why));
         }
         None
     }
@@ -344,6 +360,7 @@ impl Default for CurriculumConfig {
             alpha_step: 0.1,
             alpha_threshold: 0.8,
             alpha_epochs: 3,
+            alpha_probe_episodes_per_worker: 0,
             alpha: AlphaRule::Threshold,
             omega_beta: -3.0,
             omega_bandwidth: 0.1,
@@ -623,7 +640,7 @@ impl TrainConfig {
             &self.run,
         );
         let c = &self.curriculum;
-        let counts: [(&'static str, usize, usize, usize); 19] = [
+        let counts: [(&'static str, usize, usize, usize); 20] = [
             ("ddpg.hidden_layers", d.hidden_layers, 1, 64),
             ("ddpg.hidden_units", d.hidden_units, 1, 1 << 16),
             ("ddpg.batch_size", d.batch_size, 1, 1 << 24),
@@ -662,6 +679,12 @@ impl TrainConfig {
             ),
             ("curriculum.gan_iterations", c.gan_iterations, 1, 1 << 20),
             ("curriculum.alpha_epochs", c.alpha_epochs, 1, 1 << 20),
+            (
+                "curriculum.alpha_probe_episodes_per_worker",
+                c.alpha_probe_episodes_per_worker,
+                0,
+                1 << 16,
+            ),
             ("stages.advance_epochs", self.stages.advance_epochs, 1, 1 << 20),
             ("stages.subgoals", self.stages.subgoals, 1, 16),
             ("stages.demos", self.stages.demos, 2, 1 << 20),

@@ -37,6 +37,7 @@ const STREAM_NETWORKS: u64 = 2;
 const STREAM_TRAIN_EPISODES: u64 = 3;
 const STREAM_TEST_EPISODES: u64 = 4;
 const STREAM_CURRICULUM: u64 = 5;
+const STREAM_PROBE_EPISODES: u64 = 6;
 
 /// Counters and history that travel with the checkpoint.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -358,6 +359,38 @@ impl<E: GoalEnv> Trainer<E> {
         Ok((result.success_rate(), result.mean_q))
     }
 
+    /// The epoch's probe episodes, where the curriculum's alpha schedule judges them
+    /// (`curriculum.alpha_probe_episodes_per_worker` > 0): acted without exploration
+    /// towards the curriculum's own goals, then handed to it alone (not stored, not
+    /// counted in env_steps: they teach nothing). Their seeds and random stream depend
+    /// only on the run seed and the epoch, so the run's other streams are as without them.
+    fn probe(&mut self) -> Result<()> {
+        let rounds = self.config.curriculum.alpha_probe_episodes_per_worker as u64;
+        let per_round = self.workers.len() as u64;
+        let epoch = self.progress.epochs_done as u64;
+        let seeds: Vec<u64> = (0..rounds)
+            .flat_map(|r| {
+                self.episode_seeds(STREAM_PROBE_EPISODES, (epoch * rounds + r) * per_round)
+            })
+            .collect();
+        let mut rng = Rng::new(derive_seed(
+            derive_seed(self.config.run.seed, STREAM_PROBE_EPISODES),
+            epoch,
+        ));
+        let Some(goals) = self.curriculum.probe_goals() else {
+            return Ok(());
+        };
+        let mut episodes = Vec::with_capacity(seeds.len());
+        for round in seeds.chunks_exact(self.workers.len()) {
+            let result = self
+                .workers
+                .run(&self.agent, round, goals, None, false, &mut rng, None)?;
+            episodes.extend(result.episodes);
+        }
+        self.curriculum.observe_probes(&episodes);
+        Ok(())
+    }
+
     /// Deterministic episodes of the policy towards the task's goals (`evaluate::evaluate`),
     /// through the curriculum's test goals where it has them (a staged policy's stages).
     pub fn evaluate(
@@ -404,6 +437,7 @@ impl<E: GoalEnv> Trainer<E> {
             });
         }
         let (test_success, mean_q) = self.test()?;
+        self.probe()?;
         let curriculum = self.curriculum.end_epoch();
         let epoch_seconds = started.elapsed().as_secs_f64();
         self.progress.epochs_done += 1;

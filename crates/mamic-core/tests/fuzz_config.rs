@@ -43,6 +43,7 @@ const PATHS: &[&str] = &[
     "curriculum.alpha_step",
     "curriculum.alpha_threshold",
     "curriculum.alpha_epochs",
+    "curriculum.alpha_probe_episodes_per_worker",
     "curriculum.alpha",
     "curriculum.omega_beta",
     "curriculum.omega_bandwidth",

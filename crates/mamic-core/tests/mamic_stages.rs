@@ -229,6 +229,25 @@ fn mamic_runs_repeat_with_their_seed_and_resume_exactly() {
 }
 
 #[test]
+fn mamic_probes_go_through_the_stages_and_resume_exactly() {
+    let dir = tempdir("probes");
+    let model = dir.join("f.safetensors");
+    write_model(&model, 0.5);
+    let mut config = mamic_config(&model, 4);
+    config.curriculum.alpha_probe_episodes_per_worker = 2;
+    let straight = train_to_end(&config);
+    for row in &straight {
+        let names: Vec<&str> = row.curriculum.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(names[5..], ["probe_success", "stage", "subgoal_1"]);
+        let share = row.curriculum[5].value.expect("probes in every epoch");
+        assert!((0.0..=1.0).contains(&share), "{share}");
+    }
+    let path = dir.join("latest.safetensors");
+    assert_resumes_after_one_epoch(&config, &path, &straight, "mamic probes");
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
 fn a_mamic_run_without_f_or_with_another_scenes_f_is_refused() {
     let dir = tempdir("refused");
     let mut config = point_mass_config(Algo::Mamic, 1);

@@ -107,6 +107,61 @@ fn a_margin_with_off_region_goals_dropped_changes_the_run_and_still_resumes_exac
 }
 
 #[test]
+fn probes_judge_alpha_and_the_runs_still_repeat_and_resume_exactly() {
+    let dir = tempdir("probes");
+    // Low enough that a probe round of these barely trained policies can pass it.
+    let threshold = 0.1;
+    let mut told_apart = 0;
+    for algo in [Algo::MicroG, Algo::AlphaMix] {
+        let plain = micro_config(algo, 4);
+        let mut config = plain.clone();
+        config.curriculum.alpha_probe_episodes_per_worker = 3;
+        config.curriculum.alpha_threshold = threshold;
+        let straight = train_to_end(&config);
+        for row in &straight {
+            let probe = &row.curriculum[5];
+            assert_eq!(probe.name, "probe_success", "{algo:?}");
+            let share = probe.value.expect("every epoch probes generated goals");
+            // 3 rounds of 2 workers: sixths.
+            assert!((share * 6.0 - (share * 6.0).round()).abs() < 1e-9, "{algo:?}: {share}");
+        }
+        // alpha steps (alpha_epochs 1) exactly after the epochs whose probes reach the
+        // threshold, whatever the training episodes' gen_success says.
+        for pair in straight.windows(2) {
+            let rose = pair[1].curriculum[0].value.unwrap() > pair[0].curriculum[0].value.unwrap();
+            let judged = pair[0].curriculum[5].value.unwrap() >= threshold;
+            assert_eq!(rose, judged, "{algo:?}: epoch {}", pair[0].epoch);
+            told_apart += (judged != (pair[0].curriculum[1].value.unwrap() >= threshold)) as usize;
+        }
+        // The probes teach nothing and take no draw from the run's other streams: the
+        // training of the first epoch (before any alpha can differ) is the plain run's.
+        let plain_run = train_to_end(&plain);
+        assert_eq!(straight[0].env_steps, plain_run[0].env_steps, "{algo:?}: not counted");
+        assert_eq!(straight[0].critic_loss, plain_run[0].critic_loss, "{algo:?}");
+        assert_eq!(straight[0].test_success, plain_run[0].test_success, "{algo:?}");
+        assert_eq!(
+            without_wall_clock(&straight),
+            without_wall_clock(&train_to_end(&config)),
+            "{algo:?}: same seed, same metrics"
+        );
+        let path = dir.join(format!("{}-probes.safetensors", algo.name()));
+        assert_resumes_after_one_epoch(&config, &path, &straight, &format!("{algo:?} probes"));
+    }
+    assert!(told_apart > 0, "no epoch where probes and training episodes judge apart");
+    // Probes judge the threshold schedule only: asked of OMEGA, the config is refused.
+    let mut config = TrainConfig::default();
+    config.set("curriculum.alpha=omega").unwrap();
+    let err = config
+        .set("curriculum.alpha_probe_episodes_per_worker=2")
+        .unwrap_err()
+        .to_string();
+    for part in ["curriculum.alpha_probe_episodes_per_worker", "omega"] {
+        assert!(err.contains(part), "{part}: {err}");
+    }
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
 fn micro_g_episodes_pursue_generated_goals_and_keep_their_desired_goals() {
     let mut trainer = Trainer::new(micro_config(Algo::MicroG, 2), point_mass_envs(2)).unwrap();
     trainer.train_epoch(&mut |_| {}).unwrap();

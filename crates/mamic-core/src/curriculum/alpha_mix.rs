@@ -18,6 +18,8 @@ use std::path::Path;
 pub struct AlphaMix {
     pub book: GoalBook,
     pub relabeler: HerRelabeler,
+    /// Whether the alpha schedule judges probe episodes.
+    pub probes: bool,
 }
 
 impl BehaviourGoals for AlphaMix {
@@ -57,6 +59,14 @@ impl Curriculum for AlphaMix {
     /// generator (the first round's task goals included).
     fn observe(&mut self, episodes: &[Episode]) {
         self.book.observe(episodes, true);
+    }
+
+    fn probe_goals(&mut self) -> Option<&mut dyn BehaviourGoals> {
+        self.probes.then_some(self as &mut dyn BehaviourGoals)
+    }
+
+    fn observe_probes(&mut self, episodes: &[Episode]) {
+        self.book.observe_probes(episodes, true);
     }
 
     fn end_epoch(&mut self) -> Vec<MetricValue> {

@@ -46,6 +46,10 @@ pub struct GoalPicture {
 ///   where the generated goals lie among the task's goals (resp. where the policy's
 ///   episodes end).
 ///
+/// With probes (`curriculum.alpha_probe_episodes_per_worker` > 0) a sixth,
+/// [`PROBE_COLUMN`]: the share of the epoch's probe episodes successful against their
+/// generated goal, which the threshold schedule then judges instead of `gen_success`.
+///
 /// An epoch without generated goals gives `nan` for all but alpha.
 pub const COLUMNS: [&str; 5] = [
     "alpha",
@@ -55,11 +59,22 @@ pub const COLUMNS: [&str; 5] = [
     "gen_to_achieved",
 ];
 
-/// The epoch's generated behaviour goals and how many of their episodes succeeded.
+pub const PROBE_COLUMN: &str = "probe_success";
+
+/// The epoch's generated behaviour goals and how many of their episodes succeeded, and
+/// the same of its probe episodes (absent from checkpoints written before probes).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 struct EpochGoals {
     goals: Vec<[f64; GOAL_SIZE]>,
     successes: usize,
+    #[serde(default, skip_serializing_if = "is_zero")]
+    probes: usize,
+    #[serde(default, skip_serializing_if = "is_zero")]
+    probe_successes: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// The part of the checkpoint's metadata beside the pools' arrays.
@@ -73,6 +88,8 @@ pub struct GoalBook {
     pub region: FeasibleRegion,
     pub pools: GoalPools,
     pub schedule: AlphaSchedule,
+    /// Whether the schedule judges probe episodes (see [`PROBE_COLUMN`]).
+    judges_probes: bool,
     epoch: EpochGoals,
     /// The last ended epoch's picture; not in the checkpoint: it decides nothing, and a
     /// run writes it before the checkpoint of its epoch (`run::train_with`).
@@ -85,6 +102,7 @@ impl GoalBook {
             region,
             pools: GoalPools::new(config.pool_size),
             schedule: AlphaSchedule::new(config),
+            judges_probes: config.alpha_probe_episodes_per_worker > 0,
             epoch: EpochGoals::default(),
             picture: None,
         }
@@ -107,7 +125,17 @@ impl GoalBook {
         }
     }
 
-    /// The epoch's metrics (`COLUMNS`) and picture, then the schedule's step.
+    /// The epoch's probe episodes (deterministic, towards generated goals: neither
+    /// pooled nor drawn), counted where their goals were generated (`generated`).
+    pub fn observe_probes(&mut self, episodes: &[Episode], generated: bool) {
+        if generated {
+            self.epoch.probes += episodes.len();
+            self.epoch.probe_successes += episodes.iter().filter(|e| e.success).count();
+        }
+    }
+
+    /// The epoch's metrics (`COLUMNS`, and [`PROBE_COLUMN`] with probes) and picture,
+    /// then the schedule's step.
     pub fn end_epoch(&mut self) -> Vec<MetricValue> {
         let epoch = std::mem::take(&mut self.epoch);
         let n = epoch.goals.len();
@@ -120,7 +148,7 @@ impl GoalBook {
                 .filter(|g| self.region.contains(g))
                 .count(),
         );
-        let values = vec![
+        let mut values = vec![
             MetricValue::new(COLUMNS[0], Some(self.schedule.alpha())),
             MetricValue::new(COLUMNS[1], success),
             MetricValue::new(COLUMNS[2], feasible),
@@ -141,7 +169,15 @@ impl GoalBook {
             generated: epoch.goals[shown..].to_vec(),
             region: self.region.region(),
         });
-        self.schedule.end_epoch(success, &self.pools);
+        let judged = if self.judges_probes {
+            let probes = (epoch.probes > 0)
+                .then(|| epoch.probe_successes as f64 / epoch.probes as f64);
+            values.push(MetricValue::new(PROBE_COLUMN, probes));
+            probes
+        } else {
+            success
+        };
+        self.schedule.end_epoch(judged, &self.pools);
         values
     }
 
@@ -189,6 +225,63 @@ fn mean_nearest(goals: &[[f64; GOAL_SIZE]], pool: &[f64]) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn episodes(n: usize, success: bool) -> Vec<Episode> {
+        (0..n)
+            .map(|_| Episode {
+                obs: Vec::new(),
+                achieved: vec![0.1, 0.1, 0.1],
+                goal: [0.1, 0.1, 0.1],
+                desired: [0.5, 0.5, 0.5],
+                actions: Vec::new(),
+                activated: None,
+                success,
+                stages: None,
+            })
+            .collect()
+    }
+
+    /// One epoch of 10 training episodes and 10 probes, then its alpha step.
+    fn epoch(book: &mut GoalBook, train: bool, probes: bool) -> Vec<MetricValue> {
+        book.observe(&episodes(10, train), true);
+        book.observe_probes(&episodes(10, probes), true);
+        book.end_epoch()
+    }
+
+    #[test]
+    fn with_probes_the_schedule_judges_them_and_not_the_training_episodes() {
+        let region = FeasibleRegion::new(Region { lo: [0.0; 3], hi: [1.0; 3] }).unwrap();
+        let mut config = CurriculumConfig {
+            alpha_threshold: 0.8,
+            alpha_epochs: 1,
+            ..CurriculumConfig::default()
+        };
+        let mut plain = GoalBook::new(&config, region.clone());
+        config.alpha_probe_episodes_per_worker = 1;
+        let mut probed = GoalBook::new(&config, region);
+
+        // Training episodes all succeed, probes all fail: only the plain book steps.
+        let plain_row = epoch(&mut plain, true, false);
+        let probed_row = epoch(&mut probed, true, false);
+        assert_eq!(plain_row.len(), COLUMNS.len(), "no probe column without probes");
+        assert_eq!(probed_row.len(), COLUMNS.len() + 1);
+        assert_eq!(probed_row[1].value, Some(1.0), "gen_success is still the training one");
+        assert_eq!(probed_row[COLUMNS.len()].name, PROBE_COLUMN);
+        assert_eq!(probed_row[COLUMNS.len()].value, Some(0.0));
+        assert_eq!((plain.schedule.alpha(), probed.schedule.alpha()), (0.1, 0.0));
+
+        // The other way round: only the probed book steps.
+        epoch(&mut plain, false, true);
+        epoch(&mut probed, false, true);
+        assert_eq!((plain.schedule.alpha(), probed.schedule.alpha()), (0.1, 0.1));
+
+        // An epoch without probes on generated goals breaks the streak (nan, not 0).
+        probed.observe(&episodes(10, true), true);
+        probed.observe_probes(&episodes(10, true), false);
+        let row = probed.end_epoch();
+        assert!(row[COLUMNS.len()].value.is_none());
+        assert_eq!(probed.schedule.alpha(), 0.1);
+    }
 
     #[test]
     fn the_nearest_distance_is_to_the_closest_pool_goal() {

@@ -412,6 +412,18 @@ impl Curriculum for Mamic {
             .collect();
     }
 
+    /// The micro curriculum's goals in the stage being learnt, reached through F's
+    /// stages before it, as its training episodes.
+    fn probe_goals(&mut self) -> Option<&mut dyn BehaviourGoals> {
+        let probes = self.curriculum.alpha_probe_episodes_per_worker > 0;
+        probes.then_some(self as &mut dyn BehaviourGoals)
+    }
+
+    fn observe_probes(&mut self, episodes: &[Episode]) {
+        let in_stage = self.in_stage(episodes);
+        self.micro.observe_probes(&in_stage);
+    }
+
     fn end_epoch(&mut self) -> Vec<MetricValue> {
         let mut columns = self.micro.end_epoch();
         self.handed_on_picture = None;

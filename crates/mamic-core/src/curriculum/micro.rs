@@ -41,6 +41,8 @@ pub struct Micro {
     gan_every_updates: u64,
     gan_iterations: usize,
     drop_off_region_goals: bool,
+    /// Whether the alpha schedule judges probe episodes.
+    probes: bool,
 }
 
 impl Micro {
@@ -65,6 +67,7 @@ impl Micro {
             gan_every_updates: config.gan_every_updates as u64,
             gan_iterations: config.gan_iterations,
             drop_off_region_goals: config.drop_off_region_goals,
+            probes: config.alpha_probe_episodes_per_worker > 0,
         })
     }
 
@@ -187,6 +190,15 @@ impl Curriculum for Micro {
                 "training stopped at epoch {epoch}, update {updates}: {other}"
             ))),
         }
+    }
+
+    fn probe_goals(&mut self) -> Option<&mut dyn BehaviourGoals> {
+        self.probes.then_some(self as &mut dyn BehaviourGoals)
+    }
+
+    fn observe_probes(&mut self, episodes: &[Episode]) {
+        let generated = self.generator_trained();
+        self.book.observe_probes(episodes, generated);
     }
 
     fn end_epoch(&mut self) -> Vec<MetricValue> {

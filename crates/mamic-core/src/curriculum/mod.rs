@@ -6,7 +6,8 @@
 //! - what it learns from finished training episodes ([`Curriculum::observe`]) and
 //!   between updates ([`Curriculum::after_update`]: the goal GAN's training),
 //! - what happens at the end of an epoch, and the metrics columns it reports then
-//!   ([`Curriculum::end_epoch`]: the alpha step),
+//!   ([`Curriculum::end_epoch`]: the alpha step, judged on the epoch's training
+//!   episodes or on probe episodes, [`Curriculum::probe_goals`]),
 //! - its own part of the latest checkpoint ([`Curriculum::save_into`] / `load_from`), so
 //!   that a resumed run goes on as one that never stopped.
 //!
@@ -83,6 +84,17 @@ pub trait Curriculum: BehaviourGoals + GoalRelabeler {
     /// The epoch's test episodes, before `end_epoch` (MaMiC's stage schedule reads them).
     fn observe_test(&mut self, _test: &Evaluation) {}
 
+    /// The goals of the epoch's probe episodes, where its alpha schedule judges probes
+    /// (`curriculum.alpha_probe_episodes_per_worker` > 0): its own behaviour goals,
+    /// drawn afresh and recorded nowhere. None: no probes (HER, or no probes asked).
+    fn probe_goals(&mut self) -> Option<&mut dyn BehaviourGoals> {
+        None
+    }
+
+    /// The epoch's probe episodes, acted without exploration towards `probe_goals`,
+    /// after the test and before `end_epoch`; they are neither stored nor pooled.
+    fn observe_probes(&mut self, _episodes: &[Episode]) {}
+
     /// Staged curricula (MaMiC): the sub-goal stages' goal spaces; episodes then run in
     /// stages and the policy sees the stage index (`crate::stages`). None otherwise.
     fn stage_spaces(&self) -> Option<Vec<GoalSpace>> {
@@ -145,6 +157,7 @@ pub fn for_config(config: &TrainConfig, setting: Setting) -> Result<Box<dyn Curr
             return Ok(Box::new(alpha_mix::AlphaMix {
                 book: book::GoalBook::new(c, region),
                 relabeler: her,
+                probes: c.alpha_probe_episodes_per_worker > 0,
             }))
         }
         Algo::Mamic => {
