@@ -366,6 +366,9 @@ impl<E: GoalEnv> Trainer<E> {
     /// only on the run seed and the epoch, so the run's other streams are as without them.
     fn probe(&mut self) -> Result<()> {
         let rounds = self.config.curriculum.alpha_probe_episodes_per_worker as u64;
+        if rounds == 0 {
+            return Ok(());
+        }
         let per_round = self.workers.len() as u64;
         let epoch = self.progress.epochs_done as u64;
         let seeds: Vec<u64> = (0..rounds)

@@ -18,8 +18,6 @@ use std::path::Path;
 pub struct AlphaMix {
     pub book: GoalBook,
     pub relabeler: HerRelabeler,
-    /// Whether the alpha schedule judges probe episodes.
-    pub probes: bool,
 }
 
 impl BehaviourGoals for AlphaMix {
@@ -62,7 +60,7 @@ impl Curriculum for AlphaMix {
     }
 
     fn probe_goals(&mut self) -> Option<&mut dyn BehaviourGoals> {
-        self.probes.then_some(self as &mut dyn BehaviourGoals)
+        self.book.judges_probes().then_some(self as &mut dyn BehaviourGoals)
     }
 
     fn observe_probes(&mut self, episodes: &[Episode]) {

@@ -108,6 +108,11 @@ impl GoalBook {
         }
     }
 
+    /// Whether the schedule judges probe episodes (`alpha_probe_episodes_per_worker`).
+    pub fn judges_probes(&self) -> bool {
+        self.judges_probes
+    }
+
     /// The goals of the epoch that ended last, to draw (None before the first's end).
     pub fn picture(&self) -> Option<&GoalPicture> {
         self.picture.as_ref()

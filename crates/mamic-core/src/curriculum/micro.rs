@@ -41,8 +41,6 @@ pub struct Micro {
     gan_every_updates: u64,
     gan_iterations: usize,
     drop_off_region_goals: bool,
-    /// Whether the alpha schedule judges probe episodes.
-    probes: bool,
 }
 
 impl Micro {
@@ -67,7 +65,6 @@ impl Micro {
             gan_every_updates: config.gan_every_updates as u64,
             gan_iterations: config.gan_iterations,
             drop_off_region_goals: config.drop_off_region_goals,
-            probes: config.alpha_probe_episodes_per_worker > 0,
         })
     }
 
@@ -193,7 +190,7 @@ impl Curriculum for Micro {
     }
 
     fn probe_goals(&mut self) -> Option<&mut dyn BehaviourGoals> {
-        self.probes.then_some(self as &mut dyn BehaviourGoals)
+        self.book.judges_probes().then_some(self as &mut dyn BehaviourGoals)
     }
 
     fn observe_probes(&mut self, episodes: &[Episode]) {

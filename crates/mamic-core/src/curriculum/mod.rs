@@ -157,7 +157,6 @@ pub fn for_config(config: &TrainConfig, setting: Setting) -> Result<Box<dyn Curr
             return Ok(Box::new(alpha_mix::AlphaMix {
                 book: book::GoalBook::new(c, region),
                 relabeler: her,
-                probes: c.alpha_probe_episodes_per_worker > 0,
             }))
         }
         Algo::Mamic => {
