@@ -44,7 +44,8 @@ pub const FIGURES: [FigureSpec; 6] = [
     FigureSpec {
         file: "fig5",
         title: "Fig. 5: Receptor-PickAndPlace",
-        tasks: &["receptor"],
+        // receptor-probes: the sweep's point with alpha judged on noise-free probes.
+        tasks: &["receptor", "receptor-probes"],
     },
     FigureSpec {
         file: "fig6",
