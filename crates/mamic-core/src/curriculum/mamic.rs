@@ -415,7 +415,8 @@ impl Curriculum for Mamic {
     /// The micro curriculum's goals in the stage being learnt, reached through F's
     /// stages before it, as its training episodes.
     fn probe_goals(&mut self) -> Option<&mut dyn BehaviourGoals> {
-        let probes = self.curriculum.alpha_probe_episodes_per_worker > 0;
+        // The stage's micro curriculum's book says whether its schedule judges probes.
+        let probes = self.micro.probe_goals().is_some();
         probes.then_some(self as &mut dyn BehaviourGoals)
     }
 
