@@ -44,8 +44,9 @@ pub const FIGURES: [FigureSpec; 6] = [
     FigureSpec {
         file: "fig5",
         title: "Fig. 5: Receptor-PickAndPlace",
-        // receptor-probes: the sweep's point with alpha judged on noise-free probes.
-        tasks: &["receptor", "receptor-probes"],
+        // receptor-noprobes: MaMiC with alpha judged on the training episodes, as before
+        // the receptor preset judged it on noise-free probes.
+        tasks: &["receptor", "receptor-noprobes"],
     },
     FigureSpec {
         file: "fig6",
