@@ -58,6 +58,7 @@ const PATHS: &[&str] = &[
     "curriculum.gan.adam_beta1",
     "curriculum.gan.batch_size",
     "curriculum.gan.margin",
+    "curriculum.gan.discriminator_activation",
     "run.seed",
     "run.workers",
     "run.torch_threads",

@@ -107,6 +107,36 @@ fn a_margin_with_off_region_goals_dropped_changes_the_run_and_still_resumes_exac
 }
 
 #[test]
+fn a_leaky_discriminator_changes_the_run_and_still_resumes_exactly() {
+    let dir = tempdir("leaky");
+    let plain = micro_config(Algo::MicroG, 4);
+    let mut config = plain.clone();
+    config
+        .set("curriculum.gan.discriminator_activation=leaky_relu")
+        .unwrap();
+    let straight = train_to_end(&config);
+    assert_ne!(
+        without_wall_clock(&straight),
+        without_wall_clock(&train_to_end(&plain)),
+        "D's activation moves the generated goals"
+    );
+    assert_eq!(
+        without_wall_clock(&straight),
+        without_wall_clock(&train_to_end(&config)),
+        "same seed, same metrics"
+    );
+    let path = dir.join("micro-g-leaky.safetensors");
+    let ck = assert_resumes_after_one_epoch(&config, &path, &straight, "leaky D");
+    let trainer: serde_json::Value = ck.meta(&path, "trainer").unwrap();
+    assert_eq!(
+        trainer["config"]["curriculum"]["gan"]["discriminator_activation"],
+        "leaky_relu",
+        "the checkpoint's config names D's activation"
+    );
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
 fn probes_judge_alpha_and_the_runs_still_repeat_and_resume_exactly() {
     let dir = tempdir("probes");
     // Low enough that a probe round of these barely trained policies can pass it.
@@ -366,6 +396,10 @@ fn curriculum_config_errors_name_the_field() {
         ),
         ("curriculum.gan.hidden=3", "curriculum.gan.hidden"),
         ("curriculum.gan.margin=2", "curriculum.gan.margin"),
+        (
+            "curriculum.gan.discriminator_activation=tanh",
+            "curriculum.gan.discriminator_activation",
+        ),
         (
             "curriculum.drop_off_region_goals=3",
             "curriculum.drop_off_region_goals",

@@ -41,6 +41,40 @@ fn config_error(field: impl Into<String>, message: String) -> GoalGanError {
 /// each axis lies outside the box, where its goals are clamped onto the faces.
 pub const MAX_MARGIN: f64 = 1.0;
 
+/// The negative slope of [`HiddenActivation::LeakyRelu`]: TensorFlow's default for
+/// `tf.nn.leaky_relu`, the activation of GoalGAN's discriminator (Florensa et al. 2018,
+/// code florensacc/rllab-curriculum) and of DCGAN's.
+pub const LEAKY_RELU_SLOPE: f32 = 0.2;
+
+/// The activation of a network's hidden layers.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HiddenActivation {
+    /// max(v, 0): the MaMiC paper's (it names no other).
+    #[default]
+    Relu,
+    /// max(v, [`LEAKY_RELU_SLOPE`] v).
+    LeakyRelu,
+}
+
+impl HiddenActivation {
+    /// The slope for negative inputs, as [`mamic_nn::Mlp::with_negative_slope`] takes it.
+    pub fn negative_slope(self) -> f32 {
+        match self {
+            HiddenActivation::Relu => 0.0,
+            HiddenActivation::LeakyRelu => LEAKY_RELU_SLOPE,
+        }
+    }
+
+    /// The name a config spells it with.
+    pub fn name(self) -> &'static str {
+        match self {
+            HiddenActivation::Relu => "relu",
+            HiddenActivation::LeakyRelu => "leaky_relu",
+        }
+    }
+}
+
 /// The goal GAN's settings: the `[curriculum]` section of a training config can carry
 /// them. Defaults are the MaMiC paper's: G two hidden layers of 128, D two of 256
 /// (ReLU), Adam with learning rate 0.001, batch 64, noise size 4; the paper leaves
@@ -74,6 +108,14 @@ pub struct GoalGanConfig {
     /// generator's tanh saturates"); with a margin a face is at |tanh| = 1 / (1 +
     /// margin), reached at a finite y.
     pub margin: f64,
+    /// D's hidden activation. With ReLU (the default) a unit whose input is negative for
+    /// every goal gets no gradient and never comes back; in a long run D's units can
+    /// die one by one until, for every goal G or the pools hold, none is on: D is then
+    /// the constant its bias holds and G gets no gradient at all (measured in MaMiC's
+    /// last stage on receptor: docs/benchmarks.md, "the discriminator dies"). A leaky
+    /// ReLU's unit keeps a gradient. Configs and checkpoints written before the option
+    /// read as ReLU.
+    pub discriminator_activation: HiddenActivation,
 }
 
 impl Default for GoalGanConfig {
@@ -88,6 +130,7 @@ impl Default for GoalGanConfig {
             adam_beta1: 0.0,
             batch_size: 64,
             margin: 0.0,
+            discriminator_activation: HiddenActivation::Relu,
         }
     }
 }

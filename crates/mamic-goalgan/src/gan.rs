@@ -96,7 +96,8 @@ impl GoalGan {
         let dim = bounds.dim();
         let mut rng = Rng::new(seed);
         let generator = Mlp::new(&config.generator_sizes(dim), &mut rng, device);
-        let discriminator = Mlp::new(&config.discriminator_sizes(dim), &mut rng, device);
+        let discriminator = Mlp::new(&config.discriminator_sizes(dim), &mut rng, device)
+            .with_negative_slope(config.discriminator_activation.negative_slope());
         let (mid, reach, lo, hi) = box_tensors(&bounds, config.margin, device);
         let adam = |net: &Mlp| {
             let mut adam = Adam::new(net.params(), config.learning_rate);
@@ -164,6 +165,33 @@ impl GoalGan {
             return Vec::new();
         }
         mamic_nn::tensor_to_vec(&self.sample_tensor(n))
+    }
+
+    /// For goals (flat row-major, inside the box or not), the mean number of D's units
+    /// that are on (input above 0) per goal, per hidden layer. A ReLU unit that is off
+    /// for every goal D sees gets no gradient and stays off; with none on in a layer, D
+    /// is a constant and G gets no gradient (docs/benchmarks.md, "the discriminator
+    /// dies").
+    pub fn discriminator_units_on(&self, goals: &[f32]) -> Vec<f64> {
+        let dim = self.goal_dim() as i64;
+        let rows = goals.len() as i64 / dim;
+        if rows == 0 {
+            return Vec::new();
+        }
+        let goals = Tensor::from_slice(&goals[..(rows * dim) as usize])
+            .view([rows, dim])
+            .to_device(self.device);
+        self.discriminator
+            .hidden_outputs(&self.to_reach_coordinates(&goals))
+            .iter()
+            .map(|h| {
+                let on =
+                    h.gt(0.0)
+                        .to_kind(Kind::Float)
+                        .sum_dim_intlist(&[1i64][..], false, Kind::Float);
+                f64::try_from(on.mean(Kind::Float)).unwrap_or(f64::NAN)
+            })
+            .collect()
     }
 
     /// Trains for `iterations` iterations (one D step, then one G step each) on pools
@@ -431,6 +459,18 @@ impl GoalGan {
                 ),
             });
         }
+        // D's weights were trained for its activation: under another they score otherwise.
+        if meta.config.discriminator_activation != self.config.discriminator_activation {
+            return Err(CheckpointError {
+                path: path.into(),
+                message: format!(
+                    "`{prefix}` holds a GAN whose discriminator's hidden activation is {}; \
+                     this one's config has {} (`discriminator_activation`)",
+                    meta.config.discriminator_activation.name(),
+                    self.config.discriminator_activation.name()
+                ),
+            });
+        }
         // Load into a fresh GAN, so that a failure halfway leaves this one as it was.
         let mut loaded = GoalGan::new(&self.config, meta.bounds, 0, self.device)
             .expect("this GAN's config was validated");
@@ -534,20 +574,30 @@ pub fn energy_distance(a: &[f32], b: &[f32], dim: usize) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mamic_nn::reference::{assert_close, autograd_mlp};
+    use crate::config::HiddenActivation;
+    use mamic_nn::reference::{assert_close, autograd_leaky_mlp, autograd_mlp};
 
     /// The hand-written gradients equal autograd's of the losses written from the
     /// paper's formulas, in an off-centre box (so that the box coordinates count),
-    /// for alpha strictly inside (0, 1) and at both ends (where a part is left out).
+    /// for alpha strictly inside (0, 1) and at both ends (where a part is left out),
+    /// with D's hidden layers ReLUs and leaky ReLUs.
     #[test]
     fn hand_written_gradients_equal_autograd_of_the_formulas() {
+        for activation in [HiddenActivation::Relu, HiddenActivation::LeakyRelu] {
+            gradients_equal_autograd(activation);
+        }
+    }
+
+    fn gradients_equal_autograd(activation: HiddenActivation) {
         let bounds = GoalBox::new(vec![1.0, 0.4, 0.42], vec![1.6, 1.1, 0.9]).unwrap();
         let config = GoalGanConfig {
             generator_hidden_units: 32,
             discriminator_hidden_units: 48,
             batch_size: 16,
+            discriminator_activation: activation,
             ..GoalGanConfig::default()
         };
+        let slope = activation.negative_slope() as f64;
         let mut gan = GoalGan::new(&config, bounds.clone(), 3, Device::Cpu).unwrap();
         let rows = config.batch_size;
         let mut data = Rng::new(9);
@@ -585,13 +635,18 @@ mod tests {
                 .copy()
                 .set_requires_grad(true);
             let d_layers = gan.discriminator.layer_sizes().to_vec();
-            let d = |u: &Tensor| autograd_mlp(&d_params, &d_layers, u);
+            let d = |u: &Tensor| autograd_leaky_mlp(&d_params, &d_layers, u, slope);
             let real = |u: &Tensor| (d(u) - 1.0).square().mean(Kind::Float);
             let reference = real(&u_a) * (1.0 - alpha)
                 + real(&u_d) * alpha
                 + d(&u_f).square().mean(Kind::Float);
             reference.backward();
-            assert_close(&d_grad, &d_params.grad(), 1e-4, "discriminator gradient");
+            assert_close(
+                &d_grad,
+                &d_params.grad(),
+                1e-4,
+                &format!("{activation:?} D gradient"),
+            );
             let (ours, theirs) = (
                 f64::try_from(&d_loss).unwrap(),
                 f64::try_from(&reference).unwrap(),
@@ -610,11 +665,16 @@ mod tests {
                 .set_requires_grad(true);
             let frozen_d = gan.discriminator.params().detach();
             let u = autograd_mlp(&g_params, gan.generator.layer_sizes(), &z).tanh();
-            let reference = (autograd_mlp(&frozen_d, &d_layers, &u) - 1.0)
+            let reference = (autograd_leaky_mlp(&frozen_d, &d_layers, &u, slope) - 1.0)
                 .square()
                 .mean(Kind::Float);
             reference.backward();
-            assert_close(&g_grad, &g_params.grad(), 1e-4, "generator gradient");
+            assert_close(
+                &g_grad,
+                &g_params.grad(),
+                1e-4,
+                &format!("{activation:?} G gradient"),
+            );
             let (ours, theirs) = (
                 f64::try_from(&g_loss).unwrap(),
                 f64::try_from(&reference).unwrap(),
@@ -624,6 +684,39 @@ mod tests {
                 "{ours} vs {theirs}"
             );
         }
+    }
+
+    /// The units counted on are those whose input is above 0, computed here from D's
+    /// weights directly (first layer) and from the ReLU's output (second).
+    #[test]
+    fn discriminator_units_on_count_the_units_whose_input_is_positive() {
+        let bounds = GoalBox::new(vec![1.0, 0.4], vec![1.6, 1.1]).unwrap();
+        let config = GoalGanConfig {
+            discriminator_hidden_units: 8,
+            ..GoalGanConfig::default()
+        };
+        let gan = GoalGan::new(&config, bounds, 7, Device::Cpu).unwrap();
+        let goals: Vec<f32> = (0..50)
+            .flat_map(|i| [1.0 + 0.012 * i as f32, 1.1 - 0.014 * i as f32])
+            .collect();
+        let on = gan.discriminator_units_on(&goals);
+        assert_eq!(on.len(), 2, "one count per hidden layer");
+        let u = gan.to_reach_coordinates(&Tensor::from_slice(&goals).view([50, 2]));
+        let params = gan.discriminator.params();
+        let (w, b) = (
+            params.narrow(0, 0, 16).view([8, 2]),
+            params.narrow(0, 16, 8),
+        );
+        let first = b.addmm(&u, &w.tr());
+        let expected =
+            f64::try_from(first.gt(0.0).to_kind(Kind::Float).sum(Kind::Float)).unwrap() / 50.0;
+        assert!((on[0] - expected).abs() < 1e-6, "{} vs {expected}", on[0]);
+        assert!(
+            on[0] > 0.0 && on[0] < 8.0,
+            "a fresh D has some units on, not all: {on:?}"
+        );
+        assert!(on[1] >= 0.0 && on[1] <= 8.0, "{on:?}");
+        assert!(gan.discriminator_units_on(&[]).is_empty());
     }
 
     #[test]

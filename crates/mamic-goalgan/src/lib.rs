@@ -10,8 +10,9 @@
 //!   tanh(y)), then clamped into the box. alpha = 0 imitates the achieved goals,
 //!   alpha = 1 the desired ones. Training that meets a non-finite loss stops before the
 //!   step and says so ([`GoalGanError::NonFiniteLoss`]);
-//! - [`GoalGanConfig`]: the networks' sizes, learning rate, batch, noise size and margin
-//!   (serde, defaults = the paper's), with [`GoalGanConfig::validate`];
+//! - [`GoalGanConfig`]: the networks' sizes, learning rate, batch, noise size, margin and
+//!   D's hidden activation ([`HiddenActivation`]; serde, defaults = the paper's), with
+//!   [`GoalGanConfig::validate`];
 //! - [`omega_alpha`]: OMEGA's automatic alpha (Pitis et al. 2020) from achieved and
 //!   desired goal samples, a density ratio by Gaussian kernel density estimates;
 //! - checkpoints of the whole state (both networks, both optimisers, the random state,
@@ -28,6 +29,6 @@ pub mod config;
 pub mod gan;
 pub mod omega;
 
-pub use config::{GoalBox, GoalGanConfig, GoalGanError};
+pub use config::{GoalBox, GoalGanConfig, GoalGanError, HiddenActivation, LEAKY_RELU_SLOPE};
 pub use gan::{energy_distance, GanLosses, GoalGan};
 pub use omega::omega_alpha;

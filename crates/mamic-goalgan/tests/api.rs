@@ -1,7 +1,7 @@
 //! The GAN's contract apart from what it learns (tests/distribution.rs): determinism,
 //! checkpoints that continue bit for bit, goals inside the box, config errors that name
 //! the field, and non-finite losses reported, not panicked on or stepped with.
-use mamic_goalgan::{GoalBox, GoalGan, GoalGanConfig, GoalGanError};
+use mamic_goalgan::{GoalBox, GoalGan, GoalGanConfig, GoalGanError, HiddenActivation};
 use mamic_nn::Checkpoint;
 use mamic_util::rng::Rng;
 use std::path::Path;
@@ -188,6 +188,51 @@ fn a_margin_widens_g_s_reach_around_the_box_s_centre() {
         }
     }
     assert!(compared > 100, "only {compared} goals inside");
+}
+
+#[test]
+fn a_checkpoint_of_another_discriminator_activation_is_refused() {
+    let mut checkpoint = Checkpoint::new();
+    gan(1).save_into(&mut checkpoint, "gan");
+    let leaky = GoalGanConfig {
+        discriminator_activation: HiddenActivation::LeakyRelu,
+        ..GoalGanConfig::default()
+    };
+    let mut other = GoalGan::new(&leaky, unit_box(3), 3, Device::Cpu).unwrap();
+    let before = bits(&other.sample(10));
+    let mut other = GoalGan::new(&leaky, unit_box(3), 3, Device::Cpu).unwrap();
+    let err = other
+        .load_from(&checkpoint, "gan", Path::new("x.safetensors"))
+        .unwrap_err();
+    assert!(err.message.contains("hidden activation is relu;"), "{err}");
+    assert!(err.message.contains("config has leaky_relu"), "{err}");
+    assert_eq!(bits(&other.sample(10)), before);
+    // A leaky GAN's own checkpoint loads.
+    let mut saved = Checkpoint::new();
+    other.save_into(&mut saved, "gan");
+    let mut again = GoalGan::new(&leaky, unit_box(3), 4, Device::Cpu).unwrap();
+    again
+        .load_from(&saved, "gan", Path::new("y.safetensors"))
+        .unwrap();
+    assert_eq!(bits(&again.sample(10)), bits(&other.sample(10)));
+}
+
+#[test]
+fn a_checkpoint_from_before_the_activation_option_loads_as_relu() {
+    let mut checkpoint = Checkpoint::new();
+    let saved = gan(1);
+    saved.save_into(&mut checkpoint, "gan");
+    let path = Path::new("old.safetensors");
+    let mut meta: serde_json::Value = checkpoint.meta(path, "gan").unwrap();
+    let config = meta["config"].as_object_mut().unwrap();
+    assert_eq!(
+        config.remove("discriminator_activation"),
+        Some("relu".into())
+    );
+    checkpoint.put_meta("gan", meta);
+    let mut loaded = gan(2);
+    loaded.load_from(&checkpoint, "gan", path).unwrap();
+    assert_eq!(bits(&loaded.sample(10)), bits(&gan(1).sample(10)));
 }
 
 #[test]

@@ -153,11 +153,12 @@ pub fn matmul(a: &Tensor, b: &Tensor) -> Tensor {
     out
 }
 
-/// bias + x w^T (a linear layer's forward, as `bias.addmm(x, w.tr())`), then ReLU if
-/// `relu`. The bias and the ReLU are one pass over the product (in place), not libtorch's
-/// bias copy that the product then reads and its separate ReLU pass: at batch 256 those
-/// cost as much as a tenth of a 256 x 256 layer's product.
-pub fn linear(x: &Tensor, w: &Tensor, bias: &Tensor, relu: bool) -> Tensor {
+/// bias + x w^T (a linear layer's forward, as `bias.addmm(x, w.tr())`), then, for a
+/// hidden layer (`hidden_slope` given), its activation: ReLU for slope 0, else the leaky
+/// ReLU max(v, slope v). The bias and the activation are one pass over the product (in
+/// place), not libtorch's bias copy that the product then reads and its separate ReLU
+/// pass: at batch 256 those cost as much as a tenth of a 256 x 256 layer's product.
+pub fn linear(x: &Tensor, w: &Tensor, bias: &Tensor, hidden_slope: Option<f32>) -> Tensor {
     let (rows, outputs) = (x.size()[0], w.size()[0]);
     assert!(
         bias.kind() == Kind::Float
@@ -180,11 +181,17 @@ pub fn linear(x: &Tensor, w: &Tensor, bias: &Tensor, relu: bool) -> Tensor {
             std::slice::from_raw_parts(bias.data_ptr() as *const f32, outputs as usize),
         )
     };
+    // As libtorch's ReLU: negatives to (positive) zero, NaN kept (so a diverging loss
+    // shows); slope 0 is kept apart because 0 v would be -0 for a negative v.
+    let negative = |v: f32| match hidden_slope {
+        None => v,
+        Some(slope) if slope == 0.0 => 0.0,
+        Some(slope) => slope * v,
+    };
     for row in out_values.chunks_exact_mut(outputs as usize) {
         for (value, &b) in row.iter_mut().zip(bias_values) {
             let v = *value + b;
-            // As libtorch's ReLU: negatives to zero, NaN kept (so a diverging loss shows).
-            *value = if relu && v < 0.0 { 0.0 } else { v };
+            *value = if v < 0.0 { negative(v) } else { v };
         }
     }
     out
@@ -207,12 +214,17 @@ mod tests {
         let g = Tensor::randn([37, 11], (Kind::Float, Device::Cpu));
         // Forward, input gradient, weight gradient.
         assert!(close(
-            &linear(&x, &w, &bias, false),
+            &linear(&x, &w, &bias, None),
             &bias.addmm(&x, &w.tr())
         ));
         assert!(close(
-            &linear(&x, &w, &bias, true),
+            &linear(&x, &w, &bias, Some(0.0)),
             &bias.addmm(&x, &w.tr()).relu()
+        ));
+        let pre = bias.addmm(&x, &w.tr());
+        assert!(close(
+            &linear(&x, &w, &bias, Some(0.2)),
+            &pre.maximum(&(&pre * 0.2))
         ));
         assert!(close(&matmul(&g, &w), &g.mm(&w)));
         assert!(close(&matmul(&g.tr(), &x), &g.tr().mm(&x)));
@@ -286,7 +298,7 @@ mod tests {
             let g = Tensor::randn([rows, n_out], (Kind::Float, Device::Cpu));
             let shape = format!("rows {rows}, {n_in} -> {n_out}");
             for (what, ours, theirs, a, b, bias) in [
-                ("forward", linear(&x, &w, &bias, false), bias.addmm(&x, &w.tr()), &x, w.tr(), Some(&bias)),
+                ("forward", linear(&x, &w, &bias, None), bias.addmm(&x, &w.tr()), &x, w.tr(), Some(&bias)),
                 ("input gradient", matmul(&g, &w), g.mm(&w), &g, w.shallow_clone(), None),
                 ("weight gradient", matmul(&g.tr(), &x), g.tr().mm(&x), &g.tr(), x.shallow_clone(), None),
             ] {

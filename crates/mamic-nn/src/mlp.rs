@@ -29,6 +29,8 @@ pub struct Mlp {
     compute: Kind,
     /// Float32 products by the `gemm` crate instead of libtorch (`cpu_gemm`).
     gemm_crate: bool,
+    /// The hidden layers' activation, max(v, slope v): 0 is ReLU (the default).
+    negative_slope: f32,
 }
 
 /// What a forward pass keeps for the backward pass: each layer's input and the weights
@@ -69,7 +71,20 @@ impl Mlp {
             layers,
             compute: Kind::Float,
             gemm_crate: false,
+            negative_slope: 0.0,
         }
+    }
+
+    /// Makes the hidden layers leaky ReLUs, max(v, `slope` v) with 0 <= slope < 1 (0:
+    /// ReLU). A ReLU unit whose input is negative for every row of the data gets no
+    /// gradient and stays off for good; a leaky one keeps a gradient of `slope` there.
+    pub fn with_negative_slope(mut self, slope: f32) -> Self {
+        assert!(
+            (0.0..1.0).contains(&slope),
+            "a leaky ReLU's negative slope lies in [0, 1), not {slope}"
+        );
+        self.negative_slope = slope;
+        self
     }
 
     /// Computes the layers in bfloat16 (the parameters, their gradients and the output
@@ -133,11 +148,13 @@ impl Mlp {
             let w = self.in_compute_kind(w);
             let hidden = i < last;
             let next = if self.uses_gemm_crate() {
-                cpu_gemm::linear(&h, &w, b, hidden)
+                cpu_gemm::linear(&h, &w, b, hidden.then_some(self.negative_slope))
             } else {
                 let mut next = self.in_compute_kind(b).addmm(&h, &w.tr());
-                if hidden {
+                if hidden && self.negative_slope == 0.0 {
                     let _ = next.relu_();
+                } else if hidden {
+                    next = next.maximum(&(&next * self.negative_slope as f64));
                 }
                 next
             };
@@ -146,6 +163,13 @@ impl Mlp {
             h = next;
         }
         (h.to_kind(Kind::Float), tape)
+    }
+
+    /// Each hidden layer's output for inputs `x` (after its activation), first layer
+    /// first: where a unit's output is above 0 its input was, so it is on.
+    pub fn hidden_outputs(&self, x: &Tensor) -> Vec<Tensor> {
+        let (_, tape) = tch::no_grad(|| self.forward_taped(x));
+        tape.inputs.into_iter().skip(1).collect()
     }
 
     /// Back-propagates `grad_out` (dL/d output, [rows, outputs]) through the pass that
@@ -189,11 +213,14 @@ impl Mlp {
             } else {
                 g.mm(&tape.weights[layer])
             };
-            // The layer's input is the previous layer's ReLU output: no gradient where it is 0.
-            g = if layer > 0 {
+            // The layer's input is the previous layer's activation output: a ReLU passes no
+            // gradient where it is 0, a leaky one `slope` of it where it is negative.
+            g = if layer == 0 {
+                through
+            } else if self.negative_slope == 0.0 {
                 input.threshold_backward(&through, 0.0)
             } else {
-                through
+                input.leaky_relu_backward(&through, self.negative_slope as f64, true)
             };
         }
         Some(g.to_kind(Kind::Float))

@@ -8,6 +8,17 @@ use tch::Tensor;
 /// weights, row-major [outputs, inputs], then the biases), built from autograd
 /// operations, so that gradients flow into `params`.
 pub fn autograd_mlp(params: &Tensor, layers: &[(i64, i64)], x: &Tensor) -> Tensor {
+    autograd_leaky_mlp(params, layers, x, 0.0)
+}
+
+/// [`autograd_mlp`] with leaky ReLU hidden layers, max(v, `slope` v) (0: ReLU), as
+/// [`Mlp::with_negative_slope`](crate::Mlp::with_negative_slope) makes them.
+pub fn autograd_leaky_mlp(
+    params: &Tensor,
+    layers: &[(i64, i64)],
+    x: &Tensor,
+    slope: f64,
+) -> Tensor {
     let mut h = x.shallow_clone();
     let mut offset = 0;
     for (l, &(n_in, n_out)) in layers.iter().enumerate() {
@@ -16,7 +27,11 @@ pub fn autograd_mlp(params: &Tensor, layers: &[(i64, i64)], x: &Tensor) -> Tenso
         offset += n_in * n_out + n_out;
         h = h.linear(&w, Some(&b));
         if l + 1 < layers.len() {
-            h = h.relu();
+            h = if slope == 0.0 {
+                h.relu()
+            } else {
+                h.maximum(&(&h * slope))
+            };
         }
     }
     h
