@@ -261,24 +261,27 @@ impl TrainingFigures {
     }
 }
 
-/// Trains `cycles` cycles (no test episodes) and times them: everything the training loop
-/// does (rollouts with exploration, storing, normaliser updates, HER sampling, updates).
+/// Trains `cycles` cycles and times them: everything the training loop does (rollouts
+/// with exploration, storing, normaliser updates, HER sampling, updates). An epoch ends
+/// with test episodes (at least one per worker, as a config must ask for), which are
+/// not timed: the figures stop at the last cycle's end.
 pub fn measure_training<E: GoalEnv>(
     mut config: TrainConfig,
     envs: VecEnv<E>,
     cycles: usize,
 ) -> crate::Result<TrainingFigures> {
     config.schedule.cycles_per_epoch = cycles;
-    config.schedule.test_episodes_per_worker = 0;
+    config.schedule.test_episodes_per_worker = 1;
     config.schedule.epochs = 1;
     let workers = envs.len();
     let mut trainer = Trainer::new(config, envs)?;
-    let start = Instant::now();
-    let row = trainer.train_epoch(&mut |_| {})?;
+    let mut last_cycle = None;
+    let row = trainer.train_epoch(&mut |report| last_cycle = Some(report))?;
+    let last = last_cycle.expect("an epoch of at least one cycle reports it");
     Ok(TrainingFigures {
         workers,
-        env_steps: row.env_steps,
+        env_steps: last.env_steps,
         updates: row.updates,
-        seconds: start.elapsed().as_secs_f64(),
+        seconds: last.seconds_in_epoch,
     })
 }

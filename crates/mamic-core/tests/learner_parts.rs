@@ -214,3 +214,18 @@ fn a_non_finite_loss_stops_training_and_keeps_the_last_good_checkpoint() {
         "the checkpoint of epoch 1 is untouched"
     );
 }
+
+/// `bench learner`'s training measurement: the cycles asked for, timed without the
+/// epoch's test episodes (a config must ask for at least one per worker).
+#[test]
+fn the_training_measurement_times_the_cycles_asked_for() {
+    let config = point_mass_config(Algo::Her, 2);
+    let episodes_per_cycle = (config.schedule.episodes_per_worker * 2) as u64;
+    let figures = mamic_core::bench::measure_training(config.clone(), point_mass_envs(2), 3)
+        .expect("the measurement runs");
+    assert_eq!(figures.workers, 2);
+    assert_eq!(figures.updates, 3 * config.schedule.updates_per_cycle as u64);
+    // The training episodes' steps, none of the test episodes'.
+    assert_eq!(figures.env_steps, 3 * episodes_per_cycle * HORIZON as u64);
+    assert!(figures.seconds > 0.0 && figures.seconds.is_finite());
+}
