@@ -11,34 +11,14 @@
 //! D's units on per generated goal and per desired goal in each hidden layer (of 256),
 //! and the energy distance of 1 000 generated goals to 1 000 fresh goals of the current
 //! target (the (1 - alpha, alpha) mixture).
+mod pools;
+
 use mamic_goalgan::{energy_distance, GoalBox, GoalGan, GoalGanConfig, HiddenActivation};
 use mamic_util::rng::Rng;
+use pools::{achieved, desired, DIM, ROUND};
 use tch::Device;
 
-const DIM: usize = 3;
-const ROUND: usize = 200;
 const EPOCH: usize = 4000;
-
-fn achieved(rng: &mut Rng, n: usize) -> Vec<f32> {
-    let mut goals = Vec::with_capacity(n * DIM);
-    for _ in 0..n {
-        goals.push((0.2 * rng.normal()).clamp(-1.0, 1.0) as f32);
-        goals.push((0.2 * rng.normal()).clamp(-1.0, 1.0) as f32);
-        let lifted = rng.unit() >= 0.8;
-        goals.push(if lifted {
-            rng.uniform(-1.0, -0.6) as f32
-        } else {
-            -1.0
-        });
-    }
-    goals
-}
-
-fn desired(rng: &mut Rng, n: usize) -> Vec<f32> {
-    (0..n * DIM)
-        .map(|_| rng.uniform(-0.8, 0.8) as f32)
-        .collect()
-}
 
 /// alpha in epoch `epoch` (from 1): 0 to epoch 30, then 0.1 more every 3 epochs.
 fn alpha_at(epoch: usize) -> f64 {

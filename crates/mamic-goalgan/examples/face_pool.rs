@@ -11,33 +11,12 @@
 //! the energy distance of 1 000 generated goals to 1 000 fresh goals of each target
 //! (the achieved goals, the equal mixture, the desired goals) and the share of
 //! generated goals within 1e-3 of the floor.
+mod pools;
+
 use mamic_goalgan::{energy_distance, GoalBox, GoalGan, GoalGanConfig};
 use mamic_util::rng::Rng;
+use pools::{achieved, desired, DIM, ROUND};
 use tch::Device;
-
-const DIM: usize = 3;
-const ROUND: usize = 200;
-
-fn achieved(rng: &mut Rng, n: usize) -> Vec<f32> {
-    let mut goals = Vec::with_capacity(n * DIM);
-    for _ in 0..n {
-        goals.push((0.2 * rng.normal()).clamp(-1.0, 1.0) as f32);
-        goals.push((0.2 * rng.normal()).clamp(-1.0, 1.0) as f32);
-        let lifted = rng.unit() >= 0.8;
-        goals.push(if lifted {
-            rng.uniform(-1.0, -0.6) as f32
-        } else {
-            -1.0
-        });
-    }
-    goals
-}
-
-fn desired(rng: &mut Rng, n: usize) -> Vec<f32> {
-    (0..n * DIM)
-        .map(|_| rng.uniform(-0.8, 0.8) as f32)
-        .collect()
-}
 
 fn train(gan: &mut GoalGan, achieved: &[f32], desired: &[f32], alpha: f64, iterations: usize) {
     for _ in 0..iterations / ROUND {
